@@ -59,15 +59,15 @@ def test_pairwise_forces_conserve_momentum():
     H, m = 0.02, 1e-3
     P, v, nb = _random_cloud(H=H)
     rho = np.zeros(len(P))
-    density(P, nb.live, nb.offsets, nb.indices, m, H, 0, np.zeros(len(P)), rho)
+    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho)
     p = tait_pressure(rho * 3.0, 1000.0, 5.0, 7.0) + 10.0
     acc = np.zeros_like(P)
-    pressure_acceleration(P, rho, p, nb.live, nb.offsets, nb.indices, m, H, 0, acc)
+    pressure_acceleration(P, rho, p, nb.live, nb.nbr, nb.cnt, m, H, 0, acc)
     scale = np.abs(acc).sum()
     assert scale > 0
     assert np.abs(acc.sum(axis=0)).max() < 1e-10 * scale
     acc[:] = 0
-    viscosity_acceleration(P, v, rho, nb.live, nb.offsets, nb.indices, m, H, 0, 1e-3, 0.5, 5.0, acc)
+    viscosity_acceleration(P, v, rho, nb.live, nb.nbr, nb.cnt, m, H, 0, 1e-3, 0.5, 5.0, acc)
     scale = np.abs(acc).sum()
     assert scale > 0
     assert np.abs(acc.sum(axis=0)).max() < 1e-10 * scale
@@ -84,7 +84,7 @@ def test_density_of_a_lattice_is_rest_density_inside_and_at_walls():
     hs = HalfSpace.build(H, "cubic_spline", s)
     rho = np.zeros(len(P))
     rho_b = params.fluid.rest_density * hs.fraction(P[:, 1])  # floor at y = 0
-    density(P, nb.live, nb.offsets, nb.indices, params.particle_mass, H, 0, rho_b, rho)
+    density(P, nb.live, nb.nbr, nb.cnt, params.particle_mass, H, 0, rho_b, rho)
     r0 = params.fluid.rest_density
     interior = np.all((P > 3 * s) & (P < 9 * s), axis=1)
     floor = (P[:, 1] < s) & np.all((P[:, [0, 2]] > 3 * s) & (P[:, [0, 2]] < 9 * s), axis=1)

@@ -74,7 +74,7 @@ def test_none_adds_nothing_and_unknown_method_is_an_error():
     P, nb = _random_cloud()
     p = BakeParams()
     acc = np.zeros_like(P)
-    args = (p.fluid, P, np.full(len(P), 1000.0), nb.live, nb.offsets, nb.indices, 1e-3, 0.02, 0,
+    args = (p.fluid, P, np.full(len(P), 1000.0), nb.live, nb.nbr, nb.cnt, 1e-3, 0.02, 0,
             0.005, acc)
     st.surface_tension_acceleration(SurfaceTensionParams(method="none"), *args)
     assert not acc.any()
@@ -88,7 +88,7 @@ def test_pairwise_conserves_momentum_and_pulls_the_surface_inward():
     acc = np.zeros_like(P)
     params = SurfaceTensionParams(method="pairwise", alpha=0.0005)
     st.surface_tension_acceleration(params, BakeParams().fluid, P, np.full(len(P), 1000.0),
-                                    nb.live, nb.offsets, nb.indices, 1e-3, H, 0, 0.005, acc)
+                                    nb.live, nb.nbr, nb.cnt, 1e-3, H, 0, 0.005, acc)
     scale = np.abs(acc).sum()
     assert np.linalg.norm(acc, axis=1).min() > 0.0
     assert np.abs(acc.sum(axis=0)).max() < 1e-10 * scale
@@ -134,9 +134,9 @@ def test_akinci_normals_point_into_the_fluid_at_the_surface_and_vanish_inside():
     nb = NeighbourList(H, 0.2 * H)
     nb.update(P, np.arange(len(P)), force=True)
     rho = np.zeros(len(P))
-    density(P, nb.live, nb.offsets, nb.indices, m, H, 0, np.zeros(len(P)), rho)
+    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho)
     n = np.zeros_like(P)
-    st.akinci_normals(P, rho, nb.live, nb.offsets, nb.indices, m, H, 0, n)
+    st.akinci_normals(P, rho, nb.live, nb.nbr, nb.cnt, m, H, 0, n)
     R = np.linalg.norm(P, axis=1)
     core, surface = R < 0.015 - 1.5 * H, R > 0.012  # core: no neighbour near the surface
     assert np.linalg.norm(n[core], axis=1).max() < 1e-3
@@ -153,17 +153,17 @@ def test_akinci_conserves_momentum_and_is_deterministic():
     H, m = 0.02, 1e-3
     P, nb = _random_cloud(H=H)
     rho = np.zeros(len(P))
-    density(P, nb.live, nb.offsets, nb.indices, m, H, 0, np.zeros(len(P)), rho)
+    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho)
     params = SurfaceTensionParams(method="akinci2013", scale=1.0)
     fluid = BakeParams().fluid
     acc = np.zeros_like(P)
-    st.surface_tension_acceleration(params, fluid, P, rho, nb.live, nb.offsets, nb.indices, m,
+    st.surface_tension_acceleration(params, fluid, P, rho, nb.live, nb.nbr, nb.cnt, m,
                                     H, 0, 0.005, acc)
     scale = np.abs(acc).sum()
     assert scale > 0
     assert np.abs(acc.sum(axis=0)).max() < 1e-10 * scale
     again = np.zeros_like(P)
-    st.surface_tension_acceleration(params, fluid, P, rho, nb.live, nb.offsets, nb.indices, m,
+    st.surface_tension_acceleration(params, fluid, P, rho, nb.live, nb.nbr, nb.cnt, m,
                                     H, 0, 0.005, again)
     assert np.array_equal(acc, again)
 

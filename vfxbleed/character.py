@@ -79,9 +79,10 @@ class Character:
         )
 
 
-def builtin_character() -> Character:
-    """The built-in humanoid (built once per process, then shared read-only)."""
-    base = _build()
+def builtin_character(voxel: float = VOXEL) -> Character:
+    """The built-in humanoid (built once per process, then shared read-only). ``voxel``
+    (m) sets the mesh resolution: triangles grow as 1 / voxel^2 (0.0155: 19,908)."""
+    base = _build(float(voxel))
     return Character(
         vertices=base.vertices,
         faces=base.faces,
@@ -344,10 +345,10 @@ def _landmark_specs(top: float) -> dict:
     return specs
 
 
-@functools.lru_cache(maxsize=1)
-def _build() -> Character:
-    """Mesh and landmarks, built once; every array is read-only."""
-    vertices, faces = _mesh_body()
+@functools.lru_cache(maxsize=4)
+def _build(voxel: float = VOXEL) -> Character:
+    """Mesh and landmarks at one resolution, built once; every array is read-only."""
+    vertices, faces = _mesh_body(voxel)
     vn = _vertex_normals(vertices, faces)
     top = float(vertices[:, 1].max()) + 0.1
     landmarks = {}

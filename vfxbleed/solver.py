@@ -23,17 +23,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .colliders.base import Collider, SurfaceQuery
-from .colliders.response import film_drag, respond
+from .colliders.response import contact
 from .emitters import EmitterBinding, SpawnSchedule, spawn_positions
 from .forces.adhesion import AdhesionTable, adhesion_acceleration
-from .forces.boundary import HalfSpace, boundary_density, boundary_pressure_acceleration
-from .forces.gravity import gravity_acceleration
-from .forces.pressure import density, pressure_acceleration, tait_pressure
+from .forces.boundary import HalfSpace, boundary_terms
+from .forces.momentum import momentum
+from .forces.pressure import density
 from .forces.surface_tension import surface_tension_acceleration
-from .forces.viscosity import viscosity_acceleration
 from .io.base import FrameData
 from .kernels import KERNEL_IDS
 from .neighbours import NeighbourList, count_within
+from .numba_config import jit, pjit, prange
 from .spawning.disk_offset import disk_offsets
 from .spawning.gushing import gush_velocities
 from .params import BakeParams
@@ -105,6 +105,124 @@ class Scene:
         return n + (0 if self.initial is None else len(self.initial))
 
 
+class QueryBank:
+    """Every collider's latest :class:`SurfaceQuery`, stacked: distance (C, n), normal
+    (C, n, 3) ... over all slots, written in place (no per-substep allocation).
+    ``bound[c, i]`` is a lower bound on particle i's distance to collider c; a particle
+    is queried again only once it may have come within reach (``near``), so drops far
+    from the character cost nothing."""
+
+    def __init__(self, colliders: list[Collider], n: int, reach: float, margin: float):
+        C = len(colliders)
+        self.colliders = colliders
+        self.reach, self.far = float(reach), float(reach + margin)
+        self.closest = np.zeros((C, n, 3))
+        self.normal = np.zeros((C, n, 3))
+        self.distance = np.full((C, n), np.inf)
+        self.velocity = np.zeros((C, n, 3))
+        self.hit = np.zeros((C, n), dtype=bool)
+        self.face = np.full((C, n), -1, dtype=np.int64)
+        self.bound = np.zeros((C, n))
+        self.planes = [hasattr(c, "plane") for c in colliders]
+        self.views = [SurfaceQuery(self.closest[c], self.normal[c], self.distance[c],
+                                   self.velocity[c], self.hit[c], self.face[c]) for c in range(C)]
+
+    def __getitem__(self, c: int) -> SurfaceQuery:
+        return self.views[c]
+
+    def __len__(self) -> int:
+        return len(self.views)
+
+    def update(self, P: np.ndarray, slots: np.ndarray) -> None:
+        """Query every collider for ``slots`` that may be within reach of it."""
+        for c, col in enumerate(self.colliders):
+            if self.planes[c]:
+                point, normal = col.plane()
+                plane_query(P, slots, point, normal, self.reach, self.closest[c],
+                            self.normal[c], self.distance[c], self.velocity[c], self.hit[c])
+                continue
+            q = self.views[c]
+            near = slots[self.bound[c, slots] < self.reach]
+            q.hit[slots] = False
+            q.distance[slots] = np.inf
+            if len(near) == 0:
+                continue
+            sub = col.query(P[near], self.far)
+            d = np.abs(sub.distance)
+            within = sub.hit & (d <= self.reach)
+            self.bound[c, near] = np.where(sub.hit, d, self.far)
+            q.closest[near], q.normal[near], q.velocity[near] = sub.closest, sub.normal, sub.velocity
+            q.distance[near] = np.where(within, sub.distance, np.inf)
+            q.hit[near] = within
+            if sub.face is not None:
+                q.face[near] = sub.face
+
+    def moved(self, live: np.ndarray, step: np.ndarray, skin_speed: list[float], dt: float
+              ) -> None:
+        """Particles ``live`` moved by ``step`` (k,) m and collider c's surface by up to
+        skin_speed[c] dt: lower the distance bounds accordingly."""
+        for c in range(len(self.colliders)):
+            if not self.planes[c]:
+                self.bound[c, live] -= step + skin_speed[c] * dt
+
+    def forget(self, slots: np.ndarray) -> None:
+        """New particles: query them on the next update."""
+        self.bound[:, slots] = 0.0
+
+
+@jit
+def plane_query(P, slots, point, normal, reach, closest, normal_out, distance, velocity, hit):
+    """A static plane's :class:`SurfaceQuery` for ``slots``, written in place."""
+    for a in range(len(slots)):
+        i = slots[a]
+        d = (P[i, 0] - point[0]) * normal[0] + (P[i, 1] - point[1]) * normal[1] \
+            + (P[i, 2] - point[2]) * normal[2]
+        for k in range(3):
+            closest[i, k] = P[i, k] - d * normal[k]
+            normal_out[i, k] = normal[k]
+            velocity[i, k] = 0.0
+        if abs(d) <= reach:
+            hit[i] = True
+            distance[i] = d
+        else:
+            hit[i] = False
+            distance[i] = np.inf
+
+
+@pjit
+def kick_drift(P, v, acc, live, g, dt, step):
+    """v += dt (acc + g); P += dt v for live slots; step[a] = |dt v| (m). Returns the
+    largest |acc + g| (m/s^2)."""
+    amax = np.zeros(len(live))
+    for a in prange(len(live)):
+        i = live[a]
+        ax, ay, az = acc[i, 0] + g[0], acc[i, 1] + g[1], acc[i, 2] + g[2]
+        amax[a] = ax * ax + ay * ay + az * az
+        v[i, 0] += dt * ax
+        v[i, 1] += dt * ay
+        v[i, 2] += dt * az
+        P[i, 0] += dt * v[i, 0]
+        P[i, 1] += dt * v[i, 1]
+        P[i, 2] += dt * v[i, 2]
+        step[a] = dt * math.sqrt(v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
+    return math.sqrt(amax.max()) if len(live) else 0.0
+
+
+@jit
+def pressure_and_boundary(rho, p, pr2, live, grad_b, rest_density, B, gamma, acc):
+    """Tait pressure p (clamped at zero), pr2 = p / rho^2, and the boundary's mirrored
+    pressure acceleration, a_i -= 2 p_i / rho_i^2 grad rho_b, for live slots."""
+    for a in range(len(live)):
+        i = live[a]
+        pi = max(B * ((rho[i] / rest_density) ** gamma - 1.0), 0.0)
+        p[i] = pi
+        pr2[i] = pi / (rho[i] * rho[i])
+        f = -2.0 * pr2[i]
+        acc[i, 0] += f * grad_b[i, 0]
+        acc[i, 1] += f * grad_b[i, 1]
+        acc[i, 2] += f * grad_b[i, 2]
+
+
 class Simulation:
     """Steps a :class:`Scene` through time. ``state`` is the live :class:`ParticleState`."""
 
@@ -119,6 +237,7 @@ class Simulation:
         self.halfspace = HalfSpace.build(self.H, p.solver.kernel, p.particle_spacing)
         self.adhesion_table = AdhesionTable.build(p.adhesion, p.solver.support_ratio)
         self.gravity = float(np.linalg.norm(p.solver.gravity))
+        self.g = np.asarray(p.solver.gravity, dtype=np.float64)
         self.query_distance = max(self.H, p.collision.expansion * self.radius)
         self.neighbours = NeighbourList(self.H, p.solver.neighbour_skin * self.H)
         self.state = ParticleState.allocate(scene.capacity)
@@ -133,10 +252,17 @@ class Simulation:
             self.state.id[sl] = self.state.new_ids(len(init))
         self.t = 0.0
         self.frame = 0
-        self.acc = np.zeros((len(self.state), 3))
-        self.queries: list[SurfaceQuery] = []
+        n = len(self.state)
+        self.acc = np.zeros((n, 3))
+        self.rho_b = np.zeros(n)
+        self.grad_b = np.zeros((n, 3))
+        self.pr2 = np.zeros(n)
+        self.queries = QueryBank(scene.colliders, n, self.query_distance, self.H)
+        self.queried = False  # the bank holds answers for the current positions
         self.substeps = 0
         self.max_acc = 0.0
+        self.max_rel_speed = 0.0
+        self.max_speed = 0.0
         self.moving = [c for c in scene.colliders if hasattr(c, "max_speed")]
         self.character = scene.colliders[scene.adhesive[0]] if scene.adhesive else None
         self.emitter_history: list[tuple[float, np.ndarray]] = []  # (t, (E, 3) positions)
@@ -146,20 +272,26 @@ class Simulation:
 
     # -- clock ---------------------------------------------------------------
     def max_substep(self) -> float:
-        """Largest stable substep now (s): report's cap, CFL, viscous and force limits."""
+        """Largest stable substep now (s): the report's cap, CFL, viscous, force and
+        motion limits.
+
+        CFL (Monaghan 1992): dt <= cfl h / (c0 + max |v_i - v_j|) over neighbour pairs:
+        relative speeds, so a drop falling as a whole keeps its step. Motion: no particle
+        moves more than one spacing per substep, so every surface it nears has been in
+        its query band (4 r) on the way; and the skin moves at most 2 r per substep."""
         p = self.scene.params
         h = 0.5 * self.H
-        live = self.state.alive
-        vmax = float(np.sqrt(np.max(np.sum(self.state.v[live] ** 2, axis=1)))) if live.any() else 0.0
         dt = p.solver.substep
-        dt = min(dt, p.solver.cfl * h / (p.fluid.speed_of_sound + vmax))
+        dt = min(dt, p.solver.cfl * h / (p.fluid.speed_of_sound + self.max_rel_speed))
+        if self.max_speed > 0:
+            dt = min(dt, p.particle_spacing / self.max_speed)
         if p.fluid.viscosity > 0:
             dt = min(dt, 0.125 * h * h / p.fluid.viscosity)
         if self.max_acc > 0:
             dt = min(dt, 0.25 * math.sqrt(h / self.max_acc))
         for c in self.moving:
-            # the skin moves at most 2 r per substep: every particle it can sweep over was
-            # within the query band at the start of the substep, so its side is known
+            # every particle the skin can sweep over was within the query band at the
+            # start of the substep, so its side is known
             speed = c.max_speed()
             if speed > 0:
                 dt = min(dt, 2.0 * self.radius / speed)
@@ -199,83 +331,82 @@ class Simulation:
     def substep(self, dt: float) -> None:
         p = self.scene.params
         s = self.state
-        born = self.spawn()                                        # 1
+        born, died = self.spawn()                                   # 1
         live = np.flatnonzero(s.alive)
-        self.neighbours.update(s.P, live, force=born)              # 2
-        if born or len(self.queries) != len(self.scene.colliders):
-            self.queries = self.query(s.P)
-        rho_b, grad_rho_b = boundary_density(self.halfspace, [q.distance for q in self.queries],
-                                             [q.normal for q in self.queries], p.fluid.rest_density,
-                                             len(s))
         nb = self.neighbours
-        density(s.P, nb.live, nb.offsets, nb.indices, self.mass, self.H, self.kind, rho_b,
+        nb.update(s.P, live, born=born, died=died)                  # 2
+        bank = self.queries
+        if not self.queried:
+            bank.update(s.P, live)
+            self.queried = True
+        elif len(born):
+            bank.forget(born)
+            bank.update(s.P, born)
+        boundary_terms(live, bank.distance, bank.normal, bank.hit, self.halfspace.d,
+                       self.halfspace.phi, self.halfspace.dphi, p.fluid.rest_density,
+                       self.rho_b, self.grad_b)
+        density(s.P, live, nb.nbr, nb.cnt, self.mass, self.H, self.kind, self.rho_b,
                 s.density)                                          # 3
-        s.pressure[live] = tait_pressure(s.density[live], p.fluid.rest_density,
-                                         p.fluid.speed_of_sound, p.fluid.tait_exponent)
         acc = self.acc
-        acc[:] = 0.0                                                # 4
-        gravity_acceleration(acc, live, p.solver.gravity)
-        pressure_acceleration(s.P, s.density, s.pressure, nb.live, nb.offsets, nb.indices,
-                              self.mass, self.H, self.kind, acc)
-        acc[live] += boundary_pressure_acceleration(grad_rho_b[live], s.pressure[live],
-                                                    s.density[live])
-        viscosity_acceleration(s.P, s.v, s.density, nb.live, nb.offsets, nb.indices, self.mass,
-                               self.H, self.kind, p.fluid.viscosity, p.fluid.artificial_viscosity,
-                               p.fluid.speed_of_sound, acc)
-        surface_tension_acceleration(p.surface_tension, p.fluid, s.P, s.density, nb.live,
-                                     nb.offsets, nb.indices, self.mass, self.H, self.kind,
-                                     self.radius, acc)
+        acc[live] = 0.0                                             # 4
+        f = p.fluid
+        pressure_and_boundary(s.density, s.pressure, self.pr2, live, self.grad_b,
+                              f.rest_density,
+                              f.rest_density * f.speed_of_sound ** 2 / f.tait_exponent,
+                              f.tait_exponent, acc)
+        self.max_rel_speed = momentum(s.P, s.v, s.density, self.pr2, live, nb.nbr, nb.cnt,
+                                      self.mass, self.H, self.kind, f.viscosity,
+                                      f.artificial_viscosity, f.speed_of_sound, acc)
+        surface_tension_acceleration(p.surface_tension, f, s.P, s.density, live, nb.nbr,
+                                     nb.cnt, self.mass, self.H, self.kind, self.radius, acc)
         if p.adhesion.method != "none" and len(live):
-            counts = None
-            if p.adhesion.neighbour_scaling:
-                counts = np.zeros(len(s), dtype=np.int64)
-                count_within(s.P, nb.live, nb.offsets, nb.indices, self.H, counts)
-                counts = counts[live]
-            for ci in self.scene.adhesive:
-                q = self.queries[ci]
-                sub = SurfaceQuery(q.closest[live], q.normal[live], q.distance[live],
-                                   q.velocity[live], q.hit[live])
-                acc[live] += adhesion_acceleration(p.adhesion, self.adhesion_table, s.P[live], sub,
-                                                   self.radius, self.gravity, counts)
-        self.max_acc = float(np.sqrt(np.max(np.sum(acc[live] ** 2, axis=1)))) if len(live) else 0.0
-        s.v[live] += dt * acc[live]                                 # 5
-        s.P[live] += dt * s.v[live]
+            self.adhere(live, acc)
+        step = np.empty(len(live))
+        self.max_acc = kick_drift(s.P, s.v, acc, live, self.g, dt, step)  # 5
         self.t += dt
         for c in self.scene.colliders:
             c.set_time(self.t)
-        self.queries = self.query(s.P)                              # 6
+        bank.moved(live, step, [c.max_speed() if c in self.moving else 0.0
+                                for c in self.scene.colliders], dt)
+        bank.update(s.P, live)                                      # 6
         # friction is a fraction per report step (3 ms): the same flow whatever the substep
         friction = 1.0 - (1.0 - p.collision.friction) ** (dt / FRICTION_STEP)
-        for ci, q in enumerate(self.queries):
+        collided = np.zeros(len(s), dtype=bool)
+        pushed = np.zeros(len(s))
+        for ci in range(len(bank)):
+            q = bank[ci]
             if ci in self.scene.adhesive and self.moving:
                 self.put_back_swept(q, live)
-            sub = SurfaceQuery(q.closest[live], q.normal[live], q.distance[live], q.velocity[live],
-                               q.hit[live])
-            P, v = s.P[live], s.v[live]
-            hit = respond(P, v, sub, self.radius, p.collision.restitution, friction)
-            film_drag(v, sub, self.radius, p.collision.film_band, friction, ~hit)
-            s.P[live], s.v[live] = P, v
-            q.distance[live[hit]] = self.radius
+            contact(s.P, s.v, live, q.normal, q.distance, q.velocity, q.hit, self.radius,
+                    p.collision.restitution, friction, p.collision.film_band, collided, pushed)
             if ci in self.scene.adhesive and self.moving and q.face is not None:
                 # only a moving skin can sweep over a particle: static bakes skip the record
                 self.remember_contacts(q, live)
+        bank.moved(live, pushed[live], [0.0] * len(bank), dt)  # pushed toward other surfaces
+        self.max_speed = float(np.sqrt(np.max(np.einsum("ij,ij->i", s.v[live], s.v[live])))) \
+            if len(live) else 0.0
         s.age[live] += dt                                           # 7
         self.substeps += 1
 
-    def query(self, P: np.ndarray) -> list[SurfaceQuery]:
-        """One :class:`SurfaceQuery` per collider for all slots (dead ones report no hit)."""
-        live = np.flatnonzero(self.state.alive)
-        out = []
-        for c in self.scene.colliders:
-            q = SurfaceQuery.empty(len(P))
-            if len(live):
-                sub = c.query(P[live], self.query_distance)
-                q.closest[live], q.normal[live] = sub.closest, sub.normal
-                q.distance[live], q.velocity[live], q.hit[live] = sub.distance, sub.velocity, sub.hit
-                if sub.face is not None:
-                    q.face[live] = sub.face
-            out.append(q)
-        return out
+    def adhere(self, live: np.ndarray, acc: np.ndarray) -> None:
+        """Adhesion toward the character for live particles near it."""
+        p = self.scene.params
+        s = self.state
+        nb = self.neighbours
+        for ci in self.scene.adhesive:
+            q = self.queries[ci]
+            idx = live[q.hit[live]]
+            if len(idx) == 0:
+                continue
+            counts = None
+            if p.adhesion.neighbour_scaling:
+                counts = np.zeros(len(s), dtype=np.int64)
+                count_within(s.P, idx, nb.nbr, nb.cnt, self.H, counts)
+                counts = counts[idx]
+            sub = SurfaceQuery(q.closest[idx], q.normal[idx], q.distance[idx], q.velocity[idx],
+                               q.hit[idx])
+            acc[idx] += adhesion_acceleration(p.adhesion, self.adhesion_table, s.P[idx], sub,
+                                              self.radius, self.gravity, counts)
 
     def remember_contacts(self, q: SurfaceQuery, live: np.ndarray) -> None:
         """Record the closest skin point (triangle + barycentric) of particles outside it."""
@@ -340,18 +471,20 @@ class Simulation:
         (nor another new one) is closer than 0.8 spacings: blood welling out of a wound sits
         on the blood already there instead of overlapping it, which would blast both apart
         through the stiff equation of state (the report's "exploding" overlaps, 4.4)."""
-        from scipy.spatial import cKDTree
-
         spacing = self.scene.params.particle_spacing
         gap = 0.8 * spacing
         old = self.state.P[self.state.alive]
         P_new = P_new.copy()
         for _ in range(tries):
-            blocked = np.zeros(len(P_new), dtype=bool)
-            if len(old):
-                d, _ = cKDTree(old).query(P_new, k=1)
-                blocked |= d < gap
-            if len(P_new) > 1:
+            if len(P_new) * (len(old) + len(P_new)) <= 4_000_000:
+                blocked = crowded(P_new, old, gap * gap)
+            else:
+                from scipy.spatial import cKDTree
+
+                blocked = np.zeros(len(P_new), dtype=bool)
+                if len(old):
+                    d, _ = cKDTree(old).query(P_new, k=1)
+                    blocked |= d < gap
                 pairs = cKDTree(P_new).query_pairs(gap, output_type="ndarray")
                 if len(pairs):
                     blocked[pairs.max(axis=1)] = True  # the later of each pair moves
@@ -360,11 +493,13 @@ class Simulation:
             P_new[blocked] += spacing * normal[blocked]
         return P_new
 
-    def spawn(self) -> bool:
-        """Expire particles past their lifetime and give due slots a birth. True if any born."""
+    def spawn(self) -> tuple[np.ndarray, np.ndarray]:
+        """Expire particles past their lifetime and give due slots a birth. Returns the
+        slots born and the slots that died (a slot can be in both)."""
         sched = self.scene.schedule
+        none = np.zeros(0, dtype=np.int64)
         if sched is None:
-            return False
+            return none, none
         s = self.state
         n = len(sched.slot_emitter)
         expired = np.flatnonzero(s.alive[:n] & (s.age[:n] >= s.life[:n]))
@@ -374,13 +509,13 @@ class Simulation:
         # on a moving mesh the emitters' trajectory is tracked every substep, births or not
         track = self.moving and params.spawn.motion_velocity != "none"
         if len(due) == 0 and not track:
-            return bool(len(expired))
+            return none, expired
         vertices = self.character.vertices if self.moving else self.scene.vertices
         P, normal = spawn_positions(vertices, self.scene.faces, self.scene.binding,
                                     self.radius, params.wound.offset)
         motion = self.emitter_velocities(P)
         if len(due) == 0:
-            return bool(len(expired))
+            return none, expired
         e = sched.slot_emitter[due]
         sp = params.spawn
         r = self.radius
@@ -397,4 +532,26 @@ class Simulation:
         s.density[due] = params.fluid.rest_density
         s.pressure[due] = 0.0
         sched.advance(due)
-        return True
+        return due, expired
+
+
+@jit
+def crowded(new, old, gap2):
+    """(k,) bool: new points closer than sqrt(gap2) to an old point or to an earlier new
+    one (the later of each close pair moves)."""
+    out = np.zeros(len(new), dtype=np.bool_)
+    for k in range(len(new)):
+        for j in range(len(old)):
+            d = (new[k, 0] - old[j, 0]) ** 2 + (new[k, 1] - old[j, 1]) ** 2 \
+                + (new[k, 2] - old[j, 2]) ** 2
+            if d < gap2:
+                out[k] = True
+                break
+        if not out[k]:
+            for j in range(k):
+                d = (new[k, 0] - new[j, 0]) ** 2 + (new[k, 1] - new[j, 1]) ** 2 \
+                    + (new[k, 2] - new[j, 2]) ** 2
+                if d < gap2:
+                    out[k] = True
+                    break
+    return out

@@ -23,6 +23,10 @@ class GroundPlane:
         self.height = h
         self.name = name
 
+    def plane(self) -> tuple[np.ndarray, np.ndarray]:
+        """A point on the plane and its unit normal toward the fluid (solver fast path)."""
+        return np.array([0.0, self.height, 0.0]), np.array([0.0, 1.0, 0.0])
+
     def query(self, points: np.ndarray, max_distance: float) -> SurfaceQuery:
         """Plane answer for ``points`` (n, 3) metres; ``hit = |d| <= max_distance`` (metres)."""
         P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -62,6 +66,10 @@ class Plane:
             raise InputError(f"{name}: plane needs a finite point and non-zero normal, got "
                              f"{point.tolist()}, {normal.tolist()}")
         self.point, self.normal, self.name = point, normal / length, name
+
+    def plane(self) -> tuple[np.ndarray, np.ndarray]:
+        """A point on the plane and its unit normal toward the fluid (solver fast path)."""
+        return self.point, self.normal
 
     def query(self, points: np.ndarray, max_distance: float) -> SurfaceQuery:
         """Plane answer for ``points`` (n, 3) m; ``hit = |d| <= max_distance`` (m)."""

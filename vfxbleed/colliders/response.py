@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from vfxbleed.colliders.base import SurfaceQuery
+from vfxbleed.numba_config import pjit, prange
 
 
 def respond(
@@ -47,23 +48,11 @@ def respond(
     if not 0.0 <= friction <= 1.0:
         raise ValueError(f"respond: friction must be in [0, 1], got {friction!r}")
 
-    mask = query.hit & (query.distance < radius)
-    if not mask.any():
-        return mask
-    n = query.normal[mask]
-    d = query.distance[mask]
-    P[mask] += (radius - d)[:, None] * n
-
-    vs = query.velocity[mask]
-    v_rel = v[mask] - vs
-    v_n = np.einsum("ij,ij->i", v_rel, n)
-    approaching = v_n < 0.0
-    v_t = v_rel - v_n[:, None] * n
-    v_new = vs + (1.0 - friction) * v_t - restitution * v_n[:, None] * n
-    v_sel = v[mask]
-    v_sel[approaching] = v_new[approaching]
-    v[mask] = v_sel
-    return mask
+    n = len(P)
+    collided = np.zeros(n, dtype=np.bool_)
+    contact(P, v, np.arange(n), query.normal, query.distance.copy(), query.velocity, query.hit,
+            float(radius), float(restitution), float(friction), 0.0, collided, np.zeros(n))
+    return collided
 
 
 def film_drag(v: np.ndarray, query: SurfaceQuery, radius: float, band: float, friction: float,
@@ -87,3 +76,39 @@ def film_drag(v: np.ndarray, query: SurfaceQuery, radius: float, band: float, fr
     vs = query.velocity[near]
     v[near] = vs + (1.0 - friction) * (v[near] - vs)
     return near
+
+
+@pjit
+def contact(P, v, live, normal, distance, velocity, hit, radius, restitution, friction, band,
+            collided, pushed):
+    """:func:`respond` then :func:`film_drag` (on those that did not collide) for the live
+    slots, in place, over full-size arrays; a collided particle's distance becomes
+    ``radius``, ``collided[i]`` is set and the distance moved added to ``pushed[i]``.
+    ``band`` 0 skips the drag."""
+    for a in prange(len(live)):
+        i = live[a]
+        if not hit[i]:
+            continue
+        d = distance[i]
+        nx, ny, nz = normal[i, 0], normal[i, 1], normal[i, 2]
+        sx, sy, sz = velocity[i, 0], velocity[i, 1], velocity[i, 2]
+        rx, ry, rz = v[i, 0] - sx, v[i, 1] - sy, v[i, 2] - sz
+        if d < radius:
+            push = radius - d
+            P[i, 0] += push * nx
+            P[i, 1] += push * ny
+            P[i, 2] += push * nz
+            pushed[i] += push
+            vn = rx * nx + ry * ny + rz * nz
+            if vn < 0.0:
+                keep = 1.0 - friction
+                v[i, 0] = sx + keep * (rx - vn * nx) - restitution * vn * nx
+                v[i, 1] = sy + keep * (ry - vn * ny) - restitution * vn * ny
+                v[i, 2] = sz + keep * (rz - vn * nz) - restitution * vn * nz
+            distance[i] = radius
+            collided[i] = True
+        elif band > 0.0 and friction > 0.0 and d > 0.0 and d < radius * (1.0 + band):
+            keep = 1.0 - friction
+            v[i, 0] = sx + keep * rx
+            v[i, 1] = sy + keep * ry
+            v[i, 2] = sz + keep * rz

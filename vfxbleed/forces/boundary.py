@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kernels import half_space_table
+from ..numba_config import jit, pjit, prange
 
 
 @dataclass(frozen=True)
@@ -90,3 +91,47 @@ def _missing_layers(H: float, kernel: str, spacing: float) -> float:
         z = (k + 1) * spacing  # mirrored layers at s/2 + s/2 + k s
         total += w(np.sqrt(X ** 2 + Y ** 2 + z ** 2), H, kernel).sum()
     return float(total * spacing ** 3)
+
+
+@jit
+def _table(x, xs, ys, outside_lo, outside_hi):
+    """Linear interpolation in the uniform table (xs, ys); constants beyond its ends."""
+    if x <= xs[0]:
+        return outside_lo
+    if x >= xs[-1]:
+        return outside_hi
+    u = (x - xs[0]) / (xs[1] - xs[0])
+    k = min(int(u), len(xs) - 2)
+    f = u - k
+    return ys[k] * (1.0 - f) + ys[k + 1] * f
+
+
+@pjit
+def boundary_terms(live, distance, normal, hit, d_tab, phi_tab, dphi_tab, rest_density,
+                   rho_b, grad_b):
+    """Boundary density rho_b (n,) and its gradient grad_b (n, 3) for live particles from
+    every collider's query (distance (C, n), normal (C, n, 3), hit (C, n)), combined as
+    in :func:`boundary_density`; a fused loop over particles and colliders."""
+    C = distance.shape[0]
+    for a in prange(len(live)):
+        i = live[a]
+        keep = 1.0
+        for c in range(C):
+            if hit[c, i]:
+                keep *= 1.0 - _table(distance[c, i], d_tab, phi_tab, 1.0, 0.0)
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        for c in range(C):
+            if hit[c, i]:
+                d = distance[c, i]
+                phi = _table(d, d_tab, phi_tab, 1.0, 0.0)
+                slope = _table(d, d_tab, dphi_tab, 0.0, 0.0)
+                w = slope * keep / max(1.0 - phi, 1e-9)
+                gx += w * normal[c, i, 0]
+                gy += w * normal[c, i, 1]
+                gz += w * normal[c, i, 2]
+        rho_b[i] = rest_density * (1.0 - keep)
+        grad_b[i, 0] = rest_density * gx
+        grad_b[i, 1] = rest_density * gy
+        grad_b[i, 2] = rest_density * gz

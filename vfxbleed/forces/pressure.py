@@ -17,19 +17,20 @@ from ..numba_config import pjit, prange
 
 
 @pjit
-def density(P, live, offsets, indices, mass, H, kind, rho_boundary, rho):
+def density(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho):
     """Write rho[i] for every live i. P (n,3) m; rho_boundary (n,) kg/m^3."""
     w0 = kernel_w(0.0, H, kind)
     for a in prange(len(live)):
         i = live[a]
         s = w0
-        for e in range(offsets[a], offsets[a + 1]):
-            j = indices[e]
+        for e in range(cnt[i]):
+            j = nbr[i, e]
             dx = P[i, 0] - P[j, 0]
             dy = P[i, 1] - P[j, 1]
             dz = P[i, 2] - P[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if r < H:
+            r2 = dx * dx + dy * dy + dz * dz
+            if r2 < H * H:
+                r = math.sqrt(r2)
                 s += kernel_w(r, H, kind)
         rho[i] = mass * s + rho_boundary[i]
 
@@ -41,26 +42,10 @@ def tait_pressure(rho: np.ndarray, rest_density: float, speed_of_sound: float,
     return np.maximum(B * ((rho / rest_density) ** gamma - 1.0), 0.0)
 
 
-@pjit
-def pressure_acceleration(P, rho, p, live, offsets, indices, mass, H, kind, acc):
-    """Add the symmetric pressure acceleration to acc (n,3) m/s^2."""
-    for a in prange(len(live)):
-        i = live[a]
-        pi = p[i] / (rho[i] * rho[i])
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for e in range(offsets[a], offsets[a + 1]):
-            j = indices[e]
-            dx = P[i, 0] - P[j, 0]
-            dy = P[i, 1] - P[j, 1]
-            dz = P[i, 2] - P[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if r < H and r > 0.0:
-                f = -mass * (pi + p[j] / (rho[j] * rho[j])) * kernel_dw(r, H, kind) / r
-                ax += f * dx
-                ay += f * dy
-                az += f * dz
-        acc[i, 0] += ax
-        acc[i, 1] += ay
-        acc[i, 2] += az
+def pressure_acceleration(P, rho, p, live, nbr, cnt, mass, H, kind, acc):
+    """Add the symmetric pressure acceleration to acc (n,3) m/s^2 (computed by the fused
+    kernel :func:`vfxbleed.forces.momentum.momentum` with no viscosity)."""
+    from .momentum import momentum
+
+    momentum(P, np.zeros_like(P), rho, p / (rho * rho), live, nbr, cnt, mass, H, kind, 0.0,
+             0.0, 0.0, acc)

@@ -38,12 +38,12 @@ from ..params import FluidParams, SurfaceTensionParams
 
 
 def surface_tension_acceleration(params: SurfaceTensionParams, fluid: FluidParams, P: np.ndarray,
-                                 rho: np.ndarray, live: np.ndarray, offsets: np.ndarray,
-                                 indices: np.ndarray, mass: float, H: float, kind: int,
+                                 rho: np.ndarray, live: np.ndarray, nbr: np.ndarray,
+                                 cnt: np.ndarray, mass: float, H: float, kind: int,
                                  radius: float, acc: np.ndarray) -> None:
     """Add the surface tension acceleration (m/s^2) of live particles to acc (n, 3).
 
-    P (n,3) m; rho (n,) kg/m^3; live, offsets, indices: the CSR neighbour list
+    P (n,3) m; rho (n,) kg/m^3; live, nbr, cnt: the neighbour rows
     (:class:`vfxbleed.neighbours.NeighbourList`); mass kg per particle; H support radius
     m; kind kernel id; radius particle radius m.
     """
@@ -53,12 +53,12 @@ def surface_tension_acceleration(params: SurfaceTensionParams, fluid: FluidParam
     if len(live) == 0:
         return
     if method == "pairwise":
-        pairwise_acceleration(P, live, offsets, indices, H, float(params.alpha), acc)
+        pairwise_acceleration(P, live, nbr, cnt, H, float(params.alpha), acc)
     elif method == "akinci2013":
         gamma = akinci_gamma(params, fluid, radius)
         normals = np.zeros((len(P), 3))
-        akinci_normals(P, rho, live, offsets, indices, mass, H, kind, normals)
-        akinci_acceleration(P, rho, normals, live, offsets, indices, mass, H,
+        akinci_normals(P, rho, live, nbr, cnt, mass, H, kind, normals)
+        akinci_acceleration(P, rho, normals, live, nbr, cnt, mass, H,
                             float(fluid.rest_density), gamma, acc)
     else:
         raise ValueError(f"surface_tension.method: unknown method {method!r}")
@@ -70,20 +70,20 @@ def akinci_gamma(params: SurfaceTensionParams, fluid: FluidParams, radius: float
 
 
 @pjit
-def pairwise_acceleration(P, live, offsets, indices, H, alpha, acc):
+def pairwise_acceleration(P, live, nbr, cnt, H, alpha, acc):
     """Report formula 3: acc[i] += alpha sum_j d_ij / |d_ij|^2 (m/s^2), alpha m^2/s^2."""
     for a in prange(len(live)):
         i = live[a]
         ax = 0.0
         ay = 0.0
         az = 0.0
-        for e in range(offsets[a], offsets[a + 1]):
-            j = indices[e]
+        for e in range(cnt[i]):
+            j = nbr[i, e]
             dx = P[j, 0] - P[i, 0]
             dy = P[j, 1] - P[i, 1]
             dz = P[j, 2] - P[i, 2]
             r2 = dx * dx + dy * dy + dz * dz
-            if r2 > 0.0 and math.sqrt(r2) < H:
+            if r2 > 0.0 and r2 < H * H:
                 f = alpha / r2
                 ax += f * dx
                 ay += f * dy
@@ -107,20 +107,21 @@ def cohesion_kernel(r: float, H: float) -> float:
 
 
 @pjit
-def akinci_normals(P, rho, live, offsets, indices, mass, H, kind, normals):
+def akinci_normals(P, rho, live, nbr, cnt, mass, H, kind, normals):
     """Akinci 2013 eq. 3: normals[i] = H sum_j (m / rho_j) grad W_ij (dimensionless)."""
     for a in prange(len(live)):
         i = live[a]
         nx = 0.0
         ny = 0.0
         nz = 0.0
-        for e in range(offsets[a], offsets[a + 1]):
-            j = indices[e]
+        for e in range(cnt[i]):
+            j = nbr[i, e]
             dx = P[i, 0] - P[j, 0]
             dy = P[i, 1] - P[j, 1]
             dz = P[i, 2] - P[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if r < H and r > 0.0:
+            r2 = dx * dx + dy * dy + dz * dz
+            if r2 < H * H and r2 > 0.0:
+                r = math.sqrt(r2)
                 f = mass / rho[j] * kernel_dw(r, H, kind) / r  # grad W_ij = f * x_ij
                 nx += f * dx
                 ny += f * dy
@@ -131,20 +132,21 @@ def akinci_normals(P, rho, live, offsets, indices, mass, H, kind, normals):
 
 
 @pjit
-def akinci_acceleration(P, rho, normals, live, offsets, indices, mass, H, rho0, gamma, acc):
+def akinci_acceleration(P, rho, normals, live, nbr, cnt, mass, H, rho0, gamma, acc):
     """Akinci 2013 eq. 1 (cohesion + curvature, each pair scaled by K_ij), m/s^2."""
     for a in prange(len(live)):
         i = live[a]
         ax = 0.0
         ay = 0.0
         az = 0.0
-        for e in range(offsets[a], offsets[a + 1]):
-            j = indices[e]
+        for e in range(cnt[i]):
+            j = nbr[i, e]
             dx = P[i, 0] - P[j, 0]
             dy = P[i, 1] - P[j, 1]
             dz = P[i, 2] - P[j, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if r < H:
+            r2 = dx * dx + dy * dy + dz * dz
+            if r2 < H * H:
+                r = math.sqrt(r2)
                 K = 2.0 * rho0 / (rho[i] + rho[j])
                 c = 0.0
                 if r > 0.0:
