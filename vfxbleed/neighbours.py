@@ -3,18 +3,19 @@
 Each particle slot i owns a row ``nbr[i, :cnt[i]]`` of the slots within (support + skin)
 of it. Force kernels loop over a row and test the true distance against the support
 radius, so entries that have drifted out of range cost a distance check, never a wrong
-force. A row stays valid until some particle has moved more than half the skin from
-where it was when its row was last written.
+force. A particle's row is written afresh once it has moved a third of the skin from
+where it was when the row was last written (see :meth:`NeighbourList.update`).
 
 Full builds use scipy's cKDTree ``query_pairs`` (built with ``balanced_tree=False,
 compact_nodes=False``): measured here it beat a hashed uniform grid in numba by 3-4x
 (1k particles 1.2 vs 4.1 ms, 10k 16 vs 46 ms), because a cell of (support + skin) holds
 six times more candidates than the sphere. Births and deaths do not rebuild: a dying
 particle is struck from its neighbours' rows (its own row says which), a newborn's row
-is filled by a direct scan of the live particles and it is appended to theirs. Emitters
+is filled from a hashed grid of the live particles and it is appended to theirs. Emitters
 give a birth almost every substep, and a rebuild each time cost more than all the
-forces. The order within rows depends only on the sequence of builds and births, so
-results are the same on any thread count.
+forces. Particles that moved too far get fresh rows the same way. The order within rows
+depends only on the sequence of builds and births, so results are the same on any
+thread count.
 """
 from __future__ import annotations
 
@@ -22,11 +23,6 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .numba_config import jit, pjit, prange
-
-# direct scans for births while (newborns x live particles) stays below this; beyond,
-# a full rebuild is cheaper
-_SCAN_LIMIT = 4_000_000
-
 
 @pjit
 def count_within(P, live, nbr, cnt, H, out):
@@ -60,7 +56,13 @@ def _fill_rows(pairs, live, nbr, cnt):
 def _sort_rows(nbr, cnt):
     """Each row in ascending slot order: neighbours are then read from memory in order."""
     for i in prange(len(cnt)):
-        nbr[i, :cnt[i]] = np.sort(nbr[i, :cnt[i]])
+        for a in range(1, cnt[i]):  # insertion sort: rows are short
+            x = nbr[i, a]
+            b = a - 1
+            while b >= 0 and nbr[i, b] > x:
+                nbr[i, b + 1] = nbr[i, b]
+                b -= 1
+            nbr[i, b + 1] = x
 
 
 @jit
@@ -79,30 +81,79 @@ def _strike(gone, nbr, cnt):
 
 
 @jit
-def _insert(P, born, is_born, live, R2, nbr, cnt, P_ref):
-    """Rows of the newborn slots ``born`` by a scan of ``live``; each is appended to its
+def _cell_key(cx, cy, cz, dims, mask):
+    # the cell's linear index folded into the table: a grid no bigger than the table has
+    # no collisions at all, and neighbouring cells land in neighbouring buckets
+    return (cx + dims[0] * (cy + dims[1] * cz)) & mask
+
+
+@jit
+def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
+    """Rows of the slots ``born`` from the live particles within R (m), found through a
+    hashed grid of cells R wide (counting-sorted by bucket); each is appended to its
     older neighbours' rows (newborn pairs are written from both sides by their own
     scans). Returns False if a row would overflow (the caller rebuilds)."""
     cap = nbr.shape[1]
+    k = len(live)
+    lo = np.empty(3)
+    for d in range(3):
+        lo[d] = np.inf
+        for b in range(k):
+            lo[d] = min(lo[d], P[live[b], d])
+    cells = np.empty((k, 3), dtype=np.int64)
+    dims = np.zeros(3, dtype=np.int64)
+    for b in range(k):
+        for d in range(3):
+            c = int((P[live[b], d] - lo[d]) / R)
+            cells[b, d] = c
+            dims[d] = max(dims[d], c + 3)
+    T = 16
+    while T < 2 * k:
+        T *= 2
+    mask = T - 1
+    start = np.zeros(T + 1, dtype=np.int64)
+    key = np.empty(k, dtype=np.int64)
+    for b in range(k):
+        key[b] = _cell_key(cells[b, 0], cells[b, 1], cells[b, 2], dims, mask)
+        start[key[b] + 1] += 1
+    for t in range(T):
+        start[t + 1] += start[t]
+    fill = start[:-1].copy()
+    order = np.empty(k, dtype=np.int64)
+    for b in range(k):
+        order[fill[key[b]]] = b
+        fill[key[b]] += 1
+    R2 = R * R
     for a in range(len(born)):
         i = born[a]
-        for b in range(len(live)):
-            j = live[b]
-            if j == i:
-                continue
-            dx = P[i, 0] - P[j, 0]
-            dy = P[i, 1] - P[j, 1]
-            dz = P[i, 2] - P[j, 2]
-            if dx * dx + dy * dy + dz * dz < R2:
-                if cnt[i] >= cap:
-                    return False
-                nbr[i, cnt[i]] = j
-                cnt[i] += 1
-                if not is_born[j]:
-                    if cnt[j] >= cap:
-                        return False
-                    nbr[j, cnt[j]] = i
-                    cnt[j] += 1
+        cx = int((P[i, 0] - lo[0]) / R)
+        cy = int((P[i, 1] - lo[1]) / R)
+        cz = int((P[i, 2] - lo[2]) / R)
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                for oz in range(-1, 2):
+                    nx, ny, nz = cx + ox, cy + oy, cz + oz
+                    t = _cell_key(nx, ny, nz, dims, mask)
+                    for e in range(start[t], start[t + 1]):
+                        b = order[e]
+                        if cells[b, 0] != nx or cells[b, 1] != ny or cells[b, 2] != nz:
+                            continue
+                        j = live[b]
+                        if j == i:
+                            continue
+                        dx = P[i, 0] - P[j, 0]
+                        dy = P[i, 1] - P[j, 1]
+                        dz = P[i, 2] - P[j, 2]
+                        if dx * dx + dy * dy + dz * dz < R2:
+                            if cnt[i] >= cap:
+                                return False
+                            nbr[i, cnt[i]] = j
+                            cnt[i] += 1
+                            if not is_born[j]:
+                                if cnt[j] >= cap:
+                                    return False
+                                nbr[j, cnt[j]] = i
+                                cnt[j] += 1
         P_ref[i, 0] = P[i, 0]
         P_ref[i, 1] = P[i, 1]
         P_ref[i, 2] = P[i, 2]
@@ -110,15 +161,18 @@ def _insert(P, born, is_born, live, R2, nbr, cnt, P_ref):
 
 
 @jit
-def _max_moved2(P, live, P_ref):
-    m = 0.0
+def _movers(P, live, P_ref, limit2):
+    """Live slots farther than sqrt(limit2) from where their row was written."""
+    out = np.empty(len(live), dtype=np.int64)
+    k = 0
     for a in range(len(live)):
         i = live[a]
         d = (P[i, 0] - P_ref[i, 0]) ** 2 + (P[i, 1] - P_ref[i, 1]) ** 2 \
             + (P[i, 2] - P_ref[i, 2]) ** 2
-        if d > m:
-            m = d
-    return m
+        if d > limit2:
+            out[k] = i
+            k += 1
+    return out[:k]
 
 
 class NeighbourList:
@@ -147,7 +201,14 @@ class NeighbourList:
         """Bring the rows up to date for positions ``P`` (n, 3) and live slots ``live``
         (k,) int, given the slots ``born`` and ``died`` since the last update (slots
         that died and were born again in between appear in both). Returns True when it
-        rebuilt every row."""
+        rebuilt every row.
+
+        Particles that moved more than a third of the skin since their row was written
+        get a fresh row (as if reborn where they are), so a drop falling fast does not
+        force a rebuild of the whole list. A third, not a half: rows are written at
+        different times, and a pair last checked when one of them was refreshed can
+        close by 2/3 skin on the older side (1/3 before, 1/3 after) plus 1/3 on the
+        fresh side, which is the skin."""
         live = np.asarray(live, dtype=np.int64)
         n = len(P)
         if force or len(self.cnt) != n:
@@ -155,23 +216,28 @@ class NeighbourList:
             return True
         if died is not None and len(died):
             _strike(np.asarray(died, np.int64), self.nbr, self.cnt)
-        if born is not None and len(born):
-            born = np.asarray(born, np.int64)
-            if len(born) * len(live) > _SCAN_LIMIT:
-                self._build(P, live)
-                return True
-            is_born = np.zeros(n, dtype=np.bool_)
-            is_born[born] = True
-            _strike(born, self.nbr, self.cnt)  # a reborn slot's old row is stale
-            if not _insert(P, born, is_born, live, self.radius ** 2, self.nbr, self.cnt,
-                           self.P_ref):
-                self._build(P, live)
-                return True
-        self.live = live
-        if len(live) and _max_moved2(P, live, self.P_ref) > (0.5 * self.skin) ** 2:
-            self._build(P, live)
+        born = np.zeros(0, np.int64) if born is None else np.asarray(born, np.int64)
+        if len(born) and not self._refresh(P, live, born):
             return True
+        self.live = live
+        if len(live):
+            movers = _movers(P, live, self.P_ref, (self.skin / 3.0) ** 2)
+            if len(movers) and not self._refresh(P, live, movers):
+                return True
         return False
+
+    def _refresh(self, P: np.ndarray, live: np.ndarray, slots: np.ndarray) -> bool:
+        """New rows for ``slots`` by a direct scan; False if it rebuilt everything instead."""
+        if len(slots) > 0.9 * len(live):
+            self._build(P, live)
+            return False
+        mark = np.zeros(len(P), dtype=np.bool_)
+        mark[slots] = True
+        _strike(slots, self.nbr, self.cnt)
+        if not _insert(P, slots, mark, live, self.radius, self.nbr, self.cnt, self.P_ref):
+            self._build(P, live)
+            return False
+        return True
 
     def _build(self, P: np.ndarray, live: np.ndarray) -> None:
         n = len(P)

@@ -5,15 +5,18 @@ emitter bindings, spawn schedule); what does lives in :class:`ParticleState`. On
 clock: a frame is split into substeps no longer than the report's 3 ms and the CFL
 limit, and the last substep ends exactly on the frame time.
 
-One substep (symplectic Euler, "kick then drift"):
- 1. expire particles past their lifetime, give due slots a new birth (emitters)
- 2. neighbour list update (amortised cKDTree)
- 3. density (fluid + boundary), Tait pressure
- 4. accelerations: gravity, pressure, boundary pressure, viscosity, surface tension,
-    adhesion
- 5. v += dt a;  P += dt v
- 6. collider query at the new positions, collision response, film drag
- 7. age += dt
+One substep (symplectic Euler, "kick then drift"), from t to t + dt:
+ 1. density (fluid + boundary from the colliders' queries), Tait pressure
+ 2. accelerations: pressure, boundary pressure, viscosity (one fused pass), surface
+    tension, adhesion
+ 3. v += dt (a + g);  P += dt v;  age += dt
+ 4. colliders move to t + dt; particles past their lifetime expire and due slots are
+    born at the emitters as they are at t + dt
+ 5. collider queries at the new positions (newborns included: one query per substep),
+    collision response and film drag (for all but the newborns)
+ 6. neighbour rows: the dead struck out, newborns and particles that moved far given
+    fresh rows (a full rebuild only when that would cost more)
+Births at t = 0 happen before the first substep.
 """
 from __future__ import annotations
 
@@ -258,7 +261,7 @@ class Simulation:
         self.grad_b = np.zeros((n, 3))
         self.pr2 = np.zeros(n)
         self.queries = QueryBank(scene.colliders, n, self.query_distance, self.H)
-        self.queried = False  # the bank holds answers for the current positions
+        self.ready = False  # births at t = 0 and the first queries are done
         self.substeps = 0
         self.max_acc = 0.0
         self.max_rel_speed = 0.0
@@ -275,8 +278,9 @@ class Simulation:
         """Largest stable substep now (s): the report's cap, CFL, viscous, force and
         motion limits.
 
-        CFL (Monaghan 1992): dt <= cfl h / (c0 + max |v_i - v_j|) over neighbour pairs:
-        relative speeds, so a drop falling as a whole keeps its step. Motion: no particle
+        CFL (Monaghan 1992): dt <= cfl h / (c0 + v_sig), v_sig the largest approach
+        speed -v_ij . x_ij / |x_ij| of a neighbour pair: relative and approaching, so
+        neither a drop falling as a whole nor one leaving the skin shortens the step. Motion: no particle
         moves more than one spacing per substep, so every surface it nears has been in
         its query band (4 r) on the way; and the skin moves at most 2 r per substep."""
         p = self.scene.params
@@ -331,24 +335,21 @@ class Simulation:
     def substep(self, dt: float) -> None:
         p = self.scene.params
         s = self.state
-        born, died = self.spawn()                                   # 1
-        live = np.flatnonzero(s.alive)
-        nb = self.neighbours
-        nb.update(s.P, live, born=born, died=died)                  # 2
-        bank = self.queries
-        if not self.queried:
+        nb, bank = self.neighbours, self.queries
+        if not self.ready:  # births at t = 0, the first rows and queries
+            born, died = self.spawn()
+            live = np.flatnonzero(s.alive)
+            nb.update(s.P, live, born=born, died=died)
             bank.update(s.P, live)
-            self.queried = True
-        elif len(born):
-            bank.forget(born)
-            bank.update(s.P, born)
+            self.ready = True
+        live = np.flatnonzero(s.alive)
         boundary_terms(live, bank.distance, bank.normal, bank.hit, self.halfspace.d,
                        self.halfspace.phi, self.halfspace.dphi, p.fluid.rest_density,
                        self.rho_b, self.grad_b)
         density(s.P, live, nb.nbr, nb.cnt, self.mass, self.H, self.kind, self.rho_b,
-                s.density)                                          # 3
+                s.density)                                          # 1
         acc = self.acc
-        acc[live] = 0.0                                             # 4
+        acc[live] = 0.0                                             # 2
         f = p.fluid
         pressure_and_boundary(s.density, s.pressure, self.pr2, live, self.grad_b,
                               f.rest_density,
@@ -362,13 +363,23 @@ class Simulation:
         if p.adhesion.method != "none" and len(live):
             self.adhere(live, acc)
         step = np.empty(len(live))
-        self.max_acc = kick_drift(s.P, s.v, acc, live, self.g, dt, step)  # 5
+        self.max_acc = kick_drift(s.P, s.v, acc, live, self.g, dt, step)  # 3
         self.t += dt
+        s.age[live] += dt
         for c in self.scene.colliders:
             c.set_time(self.t)
         bank.moved(live, step, [c.max_speed() if c in self.moving else 0.0
                                 for c in self.scene.colliders], dt)
-        bank.update(s.P, live)                                      # 6
+        born, died = self.spawn()                                   # 4
+        everyone = np.flatnonzero(s.alive)
+        if len(born):
+            bank.forget(born)
+            fresh = np.zeros(len(s), dtype=bool)
+            fresh[born] = True
+            old = live[s.alive[live] & ~fresh[live]]
+        else:
+            old = live[s.alive[live]] if len(died) else live
+        bank.update(s.P, everyone)                                  # 5
         # friction is a fraction per report step (3 ms): the same flow whatever the substep
         friction = 1.0 - (1.0 - p.collision.friction) ** (dt / FRICTION_STEP)
         collided = np.zeros(len(s), dtype=bool)
@@ -376,16 +387,16 @@ class Simulation:
         for ci in range(len(bank)):
             q = bank[ci]
             if ci in self.scene.adhesive and self.moving:
-                self.put_back_swept(q, live)
-            contact(s.P, s.v, live, q.normal, q.distance, q.velocity, q.hit, self.radius,
+                self.put_back_swept(q, old)
+            contact(s.P, s.v, old, q.normal, q.distance, q.velocity, q.hit, self.radius,
                     p.collision.restitution, friction, p.collision.film_band, collided, pushed)
             if ci in self.scene.adhesive and self.moving and q.face is not None:
                 # only a moving skin can sweep over a particle: static bakes skip the record
-                self.remember_contacts(q, live)
-        bank.moved(live, pushed[live], [0.0] * len(bank), dt)  # pushed toward other surfaces
-        self.max_speed = float(np.sqrt(np.max(np.einsum("ij,ij->i", s.v[live], s.v[live])))) \
-            if len(live) else 0.0
-        s.age[live] += dt                                           # 7
+                self.remember_contacts(q, old)
+        bank.moved(old, pushed[old], [0.0] * len(bank), dt)  # pushed toward other surfaces
+        nb.update(s.P, everyone, born=born, died=died)              # 6
+        self.max_speed = float(np.sqrt(np.max(np.einsum("ij,ij->i", s.v[everyone],
+                                                        s.v[everyone])))) if len(everyone) else 0.0
         self.substeps += 1
 
     def adhere(self, live: np.ndarray, acc: np.ndarray) -> None:

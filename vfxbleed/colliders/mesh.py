@@ -96,6 +96,10 @@ def _write_point(
         face_out[tid] = face
         hit[tid] = 1
     else:
+        closest[tid] = p
+        normal[tid] = wp.vec3(0.0, 0.0, 0.0)
+        distance[tid] = 0.0
+        velocity[tid] = wp.vec3(0.0, 0.0, 0.0)
         face_out[tid] = -1
         hit[tid] = 0
 
@@ -312,32 +316,42 @@ class MeshCollider:
         if n == 0:
             return SurfaceQuery.empty(0), np.zeros(0, dtype=np.int64)
         md = float(min(max(float(max_distance), 0.0), _UNBOUNDED))
-        closest = wp.zeros(n, dtype=wp.vec3, device="cpu")
-        normal = wp.zeros(n, dtype=wp.vec3, device="cpu")
-        distance = wp.zeros(n, dtype=float, device="cpu")
-        velocity = wp.zeros(n, dtype=wp.vec3, device="cpu")
-        face = wp.zeros(n, dtype=int, device="cpu")
-        hit = wp.zeros(n, dtype=wp.int32, device="cpu")
+        buf = self._buffers(n)
+        buf["points"].numpy()[:n] = P
         if self.sign_method == "pseudonormal":
             kernel = _query_pseudonormal_kernel
         else:
             kernel = _query_winding_kernel
+        names = ("closest", "normal", "distance", "velocity", "face", "hit")
         wp.launch(
             kernel,
             dim=n,
-            inputs=[self._mesh.id, _to_wp(P), md, float(self._normal_eps)],
-            outputs=[closest, normal, distance, velocity, face, hit],
+            inputs=[self._mesh.id, buf["points"], md, float(self._normal_eps)],
+            outputs=[buf[k] for k in names],
             device="cpu",
         )
-        h = hit.numpy().astype(bool)
+        closest, normal, distance, velocity, face, hit = (buf[k].numpy()[:n] for k in names)
+        h = hit.astype(bool)
         out = SurfaceQuery(
-            closest=closest.numpy().astype(np.float64),
-            normal=normal.numpy().astype(np.float64),
-            distance=np.where(h, distance.numpy().astype(np.float64), np.inf),
-            velocity=velocity.numpy().astype(np.float64),
+            closest=closest.astype(np.float64),
+            normal=normal.astype(np.float64),
+            distance=np.where(h, distance.astype(np.float64), np.inf),
+            velocity=velocity.astype(np.float64),
             hit=h,
         )
-        return out, face.numpy().astype(np.int64)
+        return out, face.astype(np.int64)
+
+    def _buffers(self, n: int) -> dict:
+        """Warp arrays for queries of up to n points, kept between calls (allocating
+        them per query cost more than a small query itself)."""
+        buf = getattr(self, "_buf", None)
+        if buf is None or len(buf["points"]) < n:
+            size = max(n, 2 * len(buf["points"]) if buf else 256)
+            buf = {k: wp.zeros(size, dtype=t, device="cpu") for k, t in (
+                ("points", wp.vec3), ("closest", wp.vec3), ("normal", wp.vec3),
+                ("distance", float), ("velocity", wp.vec3), ("face", int), ("hit", wp.int32))}
+            self._buf = buf
+        return buf
 
     def closest_face(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unbounded closest point on the mesh, e.g. to bind an emitter to the skin.

@@ -20,8 +20,9 @@ def momentum(P, v, rho, pr2, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
     """Add pressure and viscous accelerations to acc (n, 3) m/s^2 for live slots.
 
     pr2 : (n,) p / rho^2 (Pa m^6 / kg^2); nu kinematic viscosity m^2/s; alpha artificial
-    viscosity; c0 speed of sound m/s. Returns the largest |v_i - v_j| (m/s) over pairs
-    closer than H, for the CFL limit.
+    viscosity; c0 speed of sound m/s. Returns the largest approach speed
+    -v_ij . x_ij / |x_ij| (m/s) over pairs closer than H, for the CFL limit (Monaghan
+    1992's signal velocity: pairs moving apart do not limit the step).
     """
     h = 0.5 * H
     eta2 = 0.01 * h * h
@@ -52,9 +53,8 @@ def momentum(P, v, rho, pr2, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
                 vy = vi - v[j, 1]
                 vz = wi - v[j, 2]
                 vdotx = vx * dx + vy * dy + vz * dz
-                s = vx * vx + vy * vy + vz * vz
-                if s > vmax:
-                    vmax = s
+                if -vdotx > vmax * r:
+                    vmax = -vdotx / r
                 rho_ij = 0.5 * (rhoi + rho[j])
                 mu = vdotx / (r2 + eta2)
                 coef = laminar * mu / rho_ij - mass * (pi + pr2[j])
@@ -68,4 +68,4 @@ def momentum(P, v, rho, pr2, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
         acc[i, 1] += ay
         acc[i, 2] += az
         vrel[a] = vmax
-    return math.sqrt(vrel.max()) if len(live) else 0.0
+    return vrel.max() if len(live) else 0.0

@@ -15,7 +15,7 @@ import numpy as np
 def viscosity_acceleration(P, v, rho, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
     """Add laminar + artificial viscous acceleration to acc (n,3) m/s^2 (computed by the
     fused kernel :func:`vfxbleed.forces.momentum.momentum` with no pressure). Returns
-    the largest relative speed |v_i - v_j| (m/s) of a pair closer than H.
+    the largest approach speed (m/s) of a pair closer than H.
 
     nu : kinematic viscosity (m^2/s); alpha : artificial viscosity (-); c0 : speed of sound (m/s).
     """
