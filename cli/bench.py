@@ -1,0 +1,122 @@
+"""``vfxbleed bench``: the report's performance tables and a dam break against SPlisHSPlasH.
+
+Only the library's :mod:`vfxbleed.bench` measures; this module parses options and
+prints rows (a table, or one JSON object per row with ``--json``).
+"""
+from __future__ import annotations
+
+import json
+
+import click
+
+
+def _threads(n):
+    if n is None:
+        return
+    import numba
+
+    if not 1 <= n <= numba.config.NUMBA_NUM_THREADS:
+        raise click.BadParameter(f"{n}: between 1 and {numba.config.NUMBA_NUM_THREADS} "
+                                 "(NUMBA_NUM_THREADS)", param_hint="--threads")
+    numba.set_num_threads(n)
+
+
+def _titles(columns: list[tuple[str, str, int]]) -> None:
+    click.echo(" ".join(f"{title:>{w}}" if i else f"{title:<{w}}"
+                        for i, (_, title, w) in enumerate(columns)))
+
+
+def _header(facts: dict, compile_s: float) -> None:
+    click.echo(f"# {facts['cpu']}, {facts['cores']} cores, {facts['threads']} threads; python "
+               f"{facts['python']}, numpy {facts['numpy']}, scipy {facts['scipy']}, numba "
+               f"{facts['numba']}, vfxbleed {facts['vfxbleed']}; kernels compiled or loaded "
+               f"in {compile_s:.2f} s (not timed)")
+
+
+@click.group()
+def bench():
+    """Benchmarks: the report's tables 1 and 2, and a dam break comparable with
+    SPlisHSPlasH. Speed is measured here, never in tests."""
+
+
+@bench.command("report-table")
+@click.option("--stretch", type=click.FloatRange(min=0.01), default=1.0, show_default=True,
+              help="Simulated seconds timed per row (after one lifetime of warm-up).")
+@click.option("--emitters", type=click.Choice(["10", "25", "all"]), default="all",
+              show_default=True, help="Only the rows with this many emitters.")
+@click.option("--method", "methods", multiple=True, metavar="NAME",
+              help="Only rows whose method is NAME (e.g. 'adhesion + gushing'); repeatable.")
+@click.option("--threads", type=int, help="numba threads (default: all cores).")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per row.")
+def report_table(stretch, emitters, methods, threads, as_json):
+    """The report's configurations (tables 1 and 2) in steady state."""
+    from vfxbleed import bench as b
+
+    _threads(threads)
+    rows = [r for r in b.REPORT_ROWS if (emitters == "all" or r[2] == int(emitters))
+            and (not methods or r[0] in methods)]
+    if not rows:
+        known = sorted({r[0] for r in b.REPORT_ROWS})
+        raise click.BadParameter(f"no row matches; methods are {', '.join(known)}",
+                                 param_hint="--method")
+    compile_s = b.compile_all()
+    facts = b.machine()
+    if not as_json:
+        _header(facts, compile_s)
+    out = []
+    for label, m, e, tri, fps in rows:
+        row = b.report_row(label, m, e, tri, fps, stretch=stretch)
+        row["compile_s"] = round(compile_s, 2)
+        out.append(row)
+        if as_json:
+            click.echo(json.dumps({**row, "machine": facts}))
+        else:
+            if len(out) == 1:
+                _titles(_REPORT_COLUMNS)
+            _emit_row(row, _REPORT_COLUMNS)
+
+
+_REPORT_COLUMNS = [("method", "method", 36), ("emitters", "emitters", 8),
+                   ("particles", "particles", 9), ("triangles", "triangles", 9),
+                   ("sim_s_per_wall_s", "sim s/wall s", 12),
+                   ("report_equivalent_fps", "report-eq fps", 13), ("report_fps", "report fps", 10),
+                   ("ratio", "ratio", 6), ("mean_substep_ms", "substep ms", 10),
+                   ("wall_ms_per_substep", "wall ms/substep", 15)]
+_DAMBREAK_COLUMNS = [("particles", "particles", 9), ("radius", "radius m", 9), ("dt", "dt s", 7),
+                     ("steps", "steps", 6), ("threads", "threads", 7), ("ms_per_step", "ms/step", 9),
+                     ("particle_steps_per_s", "particle-steps/s", 16),
+                     ("vmax_end", "vmax end m/s", 12), ("stable", "stable", 6),
+                     ("bytes_per_particle", "bytes/particle", 14)]
+
+
+def _emit_row(row, columns):
+    click.echo(" ".join(f"{row[key]!s:>{w}}" if i else f"{row[key]!s:<{w}}"
+                        for i, (key, _, w) in enumerate(columns)))
+
+
+@bench.command("dambreak")
+@click.option("--particles", type=click.IntRange(min=8), default=10_000, show_default=True,
+              help="About this many water particles (n^3, n = round(N^(1/3))).")
+@click.option("--dt", type=click.FloatRange(min=1e-6, max=0.01), default=0.001,
+              show_default=True, help="Fixed time step, seconds.")
+@click.option("--steps", type=click.IntRange(min=1), default=200, show_default=True,
+              help="Timed steps (after 10 untimed ones).")
+@click.option("--threads", type=int, help="numba threads (default: all cores).")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per row.")
+def dambreak(particles, dt, steps, threads, as_json):
+    """SPlisHSPlasH's dam break (a 1 m cube of water in a 4 x 3 x 1.5 m box), fixed dt,
+    no output: particle-steps per second and the largest speed at the end."""
+    from vfxbleed import bench as b
+
+    _threads(threads)
+    compile_s = b.compile_all()
+    facts = b.machine()
+    row = b.dambreak(particles, dt=dt, steps=steps)
+    row["compile_s"] = round(compile_s, 2)
+    row["threads"] = facts["threads"]
+    if as_json:
+        click.echo(json.dumps({**row, "machine": facts}))
+    else:
+        _header(facts, compile_s)
+        _titles(_DAMBREAK_COLUMNS)
+        _emit_row(row, _DAMBREAK_COLUMNS)

@@ -1,0 +1,58 @@
+"""Smoke test of ``vfxbleed bench``: it runs at tiny sizes and prints the documented
+fields. (Speed itself is measured by the benchmark, never asserted in tests.)"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from cli.main import main
+from vfxbleed import bench
+
+MACHINE = {"cpu", "cores", "threads", "python", "numpy", "scipy", "numba", "vfxbleed"}
+
+
+def _rows(args):
+    res = CliRunner().invoke(main, ["bench", *args, "--json"])
+    assert res.exit_code == 0, res.output
+    return [json.loads(line) for line in res.output.splitlines() if line.startswith("{")]
+
+
+def test_dambreak_prints_its_fields_and_stays_stable():
+    (row,) = _rows(["dambreak", "--particles", "125", "--steps", "3", "--threads", "1"])
+    assert row["particles"] == 125 and row["steps"] == 3 and row["dt"] == 0.001
+    assert row["particle_steps_per_s"] > 0 and row["ms_per_step"] > 0
+    assert row["stable"] is True and 0.0 <= row["vmax_end"] < 5.0
+    assert row["compile_s"] >= 0 and row["threads"] == 1
+    assert MACHINE <= set(row["machine"])
+
+
+def test_report_table_row_is_in_steady_state_on_the_report_mesh():
+    (row,) = _rows(["report-table", "--stretch", "0.01", "--emitters", "10", "--method",
+                    "gushing"])
+    assert row["method"] == "gushing" and row["emitters"] == 10
+    # every slot alive after one lifetime of warm-up: 10 emitters x 100 particles
+    assert row["particles"] == 1000
+    assert abs(row["triangles"] - 21158) < 50
+    assert row["report_fps"] == 401
+    fps = row["sim_s_per_wall_s"] / bench.REPORT_STEP
+    assert row["report_equivalent_fps"] == pytest.approx(fps, rel=1e-3)
+    assert row["ratio"] == pytest.approx(row["report_equivalent_fps"] / 401, abs=0.01)
+    assert 0 < row["mean_substep_ms"] <= 3.0
+
+
+def test_report_table_has_the_reports_rows():
+    """Tables 1 and 2: 8 method sets x 2 sizes, the 25-emitter rows on the larger mesh."""
+    assert len(bench.REPORT_ROWS) == 16
+    assert {(r[2], r[3]) for r in bench.REPORT_ROWS} == {(10, 21158), (25, 23278)}
+    c = bench.report_character(23278)
+    assert abs(len(c.faces) - 23278) < 50
+    height = np.ptp(c.vertices[:, 1])
+    assert 10 * 1.6 < height < 10 * 2.0  # the built-in body, upscaled 10x
+
+
+def test_unknown_method_is_a_usage_error():
+    res = CliRunner().invoke(main, ["bench", "report-table", "--method", "nonsense"])
+    assert res.exit_code == 2 and "adhesion" in res.output

@@ -1,0 +1,264 @@
+"""Benchmarks: the report's performance tables and a dam break comparable with SPlisHSPlasH.
+
+Speed is measured here and only here (never in unit tests). Every row excludes numba
+compilation (a warm-up run compiles and fills caches first; its time is reported as
+``compile_s``) and runs with no output writers.
+
+report-table
+    The report's tables 1 and 2 (van Oeveren, section 4.6): 10 emitters x 100 particles
+    on a character of about 21,158 triangles and 25 x 100 on about 23,278, particle
+    radius 0.025 m as the report's scene. The report upscaled its character so that those
+    particles look small on it; here the built-in 1.8 m body is scaled by
+    :data:`REPORT_CHARACTER_SCALE` and meshed at the voxel size that gives the report's
+    triangle count. Each row runs in steady state: every slot alive with staggered ages
+    (one lifetime of warm-up), then a stretch of simulated time is timed. The report's
+    frame rate counted one 3 ms fluid step per rendered frame, so its equivalent here is
+    simulated seconds per wall second / 0.003.
+
+dambreak
+    SPlisHSPlasH's bundled dam break: a box 4 x 3 x 1.5 m centred at (0, 1.5, 0) (floor at
+    y = 0), a 1 m cube of water from (-1.95, 0.05, -0.5); n = round(N^(1/3)) particles
+    across the cube (spacing 1/n m, radius 1/(2n) m), kernel support 4 r, rest density
+    1000, Tait stiffness B = 50,000 Pa with exponent 7 (speed of sound sqrt(7 B / rho0)
+    = 18.7 m/s), fixed time step, gravity -9.81.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import platform
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+REPORT_STEP = 0.003          # s: the report's fluid step, one per counted frame
+REPORT_RADIUS = 0.025        # m: the report's particle radius
+REPORT_CHARACTER_SCALE = 10.0  # the built-in 1.8 m body, upscaled as the report did
+REPORT_LIFETIME = 1.0        # s: 100 particles per emitter, one birth per 10 ms
+# voxel size of the built-in body that gives the report's triangle counts (21,148; 23,312)
+REPORT_VOXEL = {21158: 0.01499, 23278: 0.01432}
+
+# (label, methods, emitters, triangles, report fps): tables 1 and 2
+REPORT_ROWS = [
+    ("none", (), 10, 21158, 403),
+    ("none", (), 25, 23278, 138),
+    ("adhesion", ("adhesion",), 10, 21158, 235),
+    ("adhesion", ("adhesion",), 25, 23278, 49),
+    ("surface tension", ("surface_tension",), 10, 21158, 372),
+    ("surface tension", ("surface_tension",), 25, 23278, 185),
+    ("gushing", ("gushing",), 10, 21158, 401),
+    ("gushing", ("gushing",), 25, 23278, 230),
+    ("adhesion + surface tension", ("adhesion", "surface_tension"), 10, 21158, 217),
+    ("adhesion + surface tension", ("adhesion", "surface_tension"), 25, 23278, 47),
+    ("adhesion + gushing", ("adhesion", "gushing"), 10, 21158, 310),
+    ("adhesion + gushing", ("adhesion", "gushing"), 25, 23278, 47),
+    ("adhesion + surface tension + gushing", ("adhesion", "surface_tension", "gushing"),
+     10, 21158, 200),
+    ("adhesion + surface tension + gushing", ("adhesion", "surface_tension", "gushing"),
+     25, 23278, 47),
+    ("surface tension + gushing", ("surface_tension", "gushing"), 10, 21158, 364),
+    ("surface tension + gushing", ("surface_tension", "gushing"), 25, 23278, 118),
+]
+
+
+def machine() -> dict:
+    """CPU, thread count and library versions, printed with every benchmark."""
+    import numba
+    import scipy
+
+    from . import __version__
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "threads": numba.get_num_threads(),
+            "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "numba": numba.__version__, "vfxbleed": __version__}
+
+
+# -- report table -------------------------------------------------------------
+def report_params(methods: tuple[str, ...]):
+    """Parameters of a report-table row: blood at the report's particle radius, with the
+    adhesion (skew-normal), surface tension (formula 3) and gushing (formula 5) methods
+    switched on as named."""
+    from .params import BakeParams
+
+    p = BakeParams()
+    r = p.solver
+    adhesion = dataclasses.replace(p.adhesion, method="skew_normal" if "adhesion" in methods
+                                   else "none")
+    tension = dataclasses.replace(p.surface_tension, method="pairwise"
+                                  if "surface_tension" in methods else "none")
+    spawn = p.spawn
+    if "gushing" in methods:
+        spawn = dataclasses.replace(spawn, gush_speed=0.5, gush_cone_min=0.0, gush_cone_max=15.0,
+                                    disk_min=1.0, disk_max=1.8)
+    return dataclasses.replace(p, solver=dataclasses.replace(r, particle_radius=REPORT_RADIUS),
+                               adhesion=adhesion, surface_tension=tension, spawn=spawn)
+
+
+def report_character(triangles: int):
+    """The built-in body meshed for ``triangles`` and scaled by REPORT_CHARACTER_SCALE."""
+    from .character import builtin_character
+    from .scene import Character
+
+    c = builtin_character(REPORT_VOXEL[triangles])
+    s = REPORT_CHARACTER_SCALE
+    marks = {k: dataclasses.replace(m, point=m.point * s, radius=m.radius * s)
+             for k, m in c.landmarks.items()}
+    return Character("builtin", np.asarray(c.vertices) * s, np.asarray(c.faces), marks)
+
+
+def report_scene(methods: tuple[str, ...], emitters: int, triangles: int, seed: int = 0):
+    """Scene of a report-table row: ``emitters`` along a cut over the left forearm, each
+    owning 100 particles born at staggered times over one lifetime."""
+    from .emitters import SpawnSchedule, bind, cut_points
+    from .scene import make_colliders, wound_centre
+    from .solver import Scene
+
+    params = report_params(methods)
+    character = report_character(triangles)
+    mesh = character.trimesh()
+    spacing = 2.0 * REPORT_RADIUS
+    centre, _, tangent = wound_centre(character, mesh, params, _placement(), "forearm_left")
+    half = 0.5 * (emitters + 1) * spacing * tangent
+    points = cut_points(mesh, np.stack([centre - half, centre + half]), spacing)[:emitters]
+    if len(points) != emitters:
+        raise RuntimeError(f"the benchmark cut holds {len(points)} emitters, not {emitters}")
+    binding = bind(mesh, points)
+    per = 100
+    rng = np.random.default_rng([seed, 1])
+    schedule = SpawnSchedule.steady(emitters, per, REPORT_LIFETIME,
+                                    rng.uniform(0.0, REPORT_LIFETIME / per, emitters))
+    colliders = make_colliders(params, character)
+    return Scene(params=params, colliders=colliders, vertices=character.vertices,
+                 faces=character.faces, binding=binding, schedule=schedule,
+                 adhesive=[len(colliders) - 1])
+
+
+def _placement():
+    from .scene import Placement
+
+    return Placement()
+
+
+@dataclass
+class Timing:
+    wall: float
+    sim: float
+    substeps: int
+    particles: int
+
+
+def run_for(sim, seconds: float) -> Timing:
+    """Advance ``sim`` by ``seconds`` of simulated time at its adaptive substep."""
+    t_end = sim.t + seconds
+    n0 = sim.substeps
+    t0 = time.perf_counter()
+    while t_end - sim.t > 1e-12:
+        sim.substep(min(sim.max_substep(), t_end - sim.t))
+    wall = time.perf_counter() - t0
+    return Timing(wall, seconds, sim.substeps - n0, int(sim.state.alive.sum()))
+
+
+def report_row(label, methods, emitters, triangles, report_fps, stretch: float = 1.0,
+               seed: int = 0) -> dict:
+    from .solver import Simulation
+
+    scene = report_scene(methods, emitters, triangles, seed)
+    sim = Simulation(scene, seed=seed)
+    run_for(sim, REPORT_LIFETIME)  # warm-up: every slot alive, ages staggered
+    t = run_for(sim, stretch)
+    rate = t.sim / t.wall
+    fps = rate / REPORT_STEP
+    return {"bench": "report-table", "method": label, "emitters": emitters,
+            "particles": t.particles, "triangles": int(len(scene.faces)),
+            "sim_s_per_wall_s": round(rate, 4), "substeps": t.substeps,
+            "mean_substep_ms": round(1e3 * t.sim / t.substeps, 3),
+            "wall_ms_per_substep": round(1e3 * t.wall / t.substeps, 3),
+            "report_equivalent_fps": round(fps, 1), "report_fps": report_fps,
+            "ratio": round(fps / report_fps, 2)}
+
+
+# -- dam break ----------------------------------------------------------------
+DAMBREAK_BOX = ((-2.0, 0.0, -0.75), (2.0, 3.0, 0.75))
+DAMBREAK_BLOCK = ((-1.95, 0.05, -0.5), (-0.95, 1.05, 0.5))
+DAMBREAK_STIFFNESS = 50000.0  # Pa, Tait B (SPlisHSPlasH's WCSPH stiffness)
+
+
+def dambreak_scene(particles: int):
+    from .params import BakeParams
+    from .validation import block_scene
+
+    n = max(2, round(particles ** (1.0 / 3.0)))
+    spacing = 1.0 / n
+    p = BakeParams()
+    params = dataclasses.replace(
+        p,
+        fluid=dataclasses.replace(p.fluid, name="water", rest_density=1000.0, viscosity=1e-6,
+                                  artificial_viscosity=0.02,
+                                  speed_of_sound=math.sqrt(7.0 * DAMBREAK_STIFFNESS / 1000.0)),
+        solver=dataclasses.replace(p.solver, particle_radius=0.5 * spacing),
+        collision=dataclasses.replace(p.collision, friction=0.0),
+    )
+    return block_scene(params, *DAMBREAK_BOX, *DAMBREAK_BLOCK)
+
+
+def rss_bytes() -> int:
+    """Resident memory of this process now (bytes; 0 where /proc is missing)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def dambreak(particles: int, dt: float = 0.001, steps: int = 200) -> dict:
+    """Time ``steps`` fixed steps of the dam break (after 10 untimed ones); also the
+    memory it took per particle (resident set growth from before the scene was built)."""
+    from .solver import Simulation
+
+    rss0 = rss_bytes()
+    scene = dambreak_scene(particles)
+    sim = Simulation(scene)
+    for _ in range(10):  # settle caches (as the SPlisHSPlasH script skips its first steps)
+        sim.substep(dt)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.substep(dt)
+    wall = time.perf_counter() - t0
+    n = int(sim.state.alive.sum())
+    vmax = float(np.sqrt(np.max(np.sum(sim.state.v ** 2, axis=1))))
+    grown = rss_bytes() - rss0
+    return {"bench": "dambreak", "particles": n, "dt": dt, "steps": steps,
+            "radius": round(sim.radius, 6), "ms_per_step": round(1e3 * wall / steps, 3),
+            "particle_steps_per_s": round(n * steps / wall, 1),
+            "vmax_end": round(vmax, 3), "stable": bool(np.isfinite(vmax) and vmax < 50.0),
+            "bytes_per_particle": round(grown / n) if grown > 0 else None}
+
+
+def compile_all() -> float:
+    """Compile (or load from numba's cache) every kernel a benchmark uses; seconds taken."""
+    from .solver import Simulation
+
+    t0 = time.perf_counter()
+    sim = Simulation(dambreak_scene(64))
+    for _ in range(3):
+        sim.substep(1e-4)
+    scene = report_scene(("adhesion", "surface_tension", "gushing"), 10, 21158)
+    sim = Simulation(scene)
+    run_for(sim, 0.03)
+    return time.perf_counter() - t0
+
+
