@@ -19,6 +19,8 @@ thread count.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -88,33 +90,28 @@ def _cell_key(cx, cy, cz, dims, mask):
 
 
 @jit
-def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
-    """Rows of the slots ``born`` from the live particles within R (m), found through a
-    hashed grid of cells R wide (counting-sorted by bucket); each is appended to its
-    older neighbours' rows (newborn pairs are written from both sides by their own
-    scans). Returns False if a row would overflow (the caller rebuilds)."""
-    cap = nbr.shape[1]
-    k = len(live)
-    lo = np.empty(3)
-    for d in range(3):
-        lo[d] = np.inf
-        for b in range(k):
-            lo[d] = min(lo[d], P[live[b], d])
+def grid_build(P, idx, R):
+    """Hashed grid of the points P[idx] in cells R wide, counting-sorted by bucket:
+    (lo (3,), dims (3,), cells (k, 3), start (T+1,), order (k,))."""
+    k = len(idx)
+    lo = np.full(3, np.inf)
+    for b in range(k):
+        for d in range(3):
+            lo[d] = min(lo[d], P[idx[b], d])
     cells = np.empty((k, 3), dtype=np.int64)
     dims = np.zeros(3, dtype=np.int64)
     for b in range(k):
         for d in range(3):
-            c = int((P[live[b], d] - lo[d]) / R)
+            c = int((P[idx[b], d] - lo[d]) / R)
             cells[b, d] = c
             dims[d] = max(dims[d], c + 3)
     T = 16
     while T < 2 * k:
         T *= 2
-    mask = T - 1
     start = np.zeros(T + 1, dtype=np.int64)
     key = np.empty(k, dtype=np.int64)
     for b in range(k):
-        key[b] = _cell_key(cells[b, 0], cells[b, 1], cells[b, 2], dims, mask)
+        key[b] = _cell_key(cells[b, 0], cells[b, 1], cells[b, 2], dims, T - 1)
         start[key[b] + 1] += 1
     for t in range(T):
         start[t + 1] += start[t]
@@ -123,12 +120,30 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
     for b in range(k):
         order[fill[key[b]]] = b
         fill[key[b]] += 1
+    return lo, dims, cells, start, order
+
+
+@jit
+def _cell_of(x, lo, R):
+    # points below the grid's corner get cell -1 or less, which no grid point has
+    return int(math.floor((x - lo) / R))
+
+
+@jit
+def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
+    """Rows of the slots ``born`` from the live particles within R (m), found through a
+    hashed grid (:func:`grid_build`); each is appended to its older neighbours' rows
+    (pairs of two fresh slots are written from both sides by their own scans). Returns
+    False if a row would overflow (the caller rebuilds)."""
+    cap = nbr.shape[1]
+    lo, dims, cells, start, order = grid_build(P, live, R)
+    mask = len(start) - 2
     R2 = R * R
     for a in range(len(born)):
         i = born[a]
-        cx = int((P[i, 0] - lo[0]) / R)
-        cy = int((P[i, 1] - lo[1]) / R)
-        cz = int((P[i, 2] - lo[2]) / R)
+        cx = _cell_of(P[i, 0], lo[0], R)
+        cy = _cell_of(P[i, 1], lo[1], R)
+        cz = _cell_of(P[i, 2], lo[2], R)
         for ox in range(-1, 2):
             for oy in range(-1, 2):
                 for oz in range(-1, 2):
@@ -158,6 +173,37 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
         P_ref[i, 1] = P[i, 1]
         P_ref[i, 2] = P[i, 2]
     return True
+
+
+@jit
+def crowded(new, old, gap):
+    """(k,) bool: points of ``new`` (k, 3) closer than ``gap`` (m) to a point of ``old``
+    (m, 3) or to an earlier point of ``new`` (the later of each close pair is marked)."""
+    out = np.zeros(len(new), dtype=np.bool_)
+    both = np.concatenate((old, new))
+    m = len(old)
+    lo, dims, cells, start, order = grid_build(both, np.arange(len(both)), gap)
+    mask = len(start) - 2
+    g2 = gap * gap
+    for k in range(len(new)):
+        cx = _cell_of(new[k, 0], lo[0], gap)
+        cy = _cell_of(new[k, 1], lo[1], gap)
+        cz = _cell_of(new[k, 2], lo[2], gap)
+        for ox in range(-1, 2):
+            for oy in range(-1, 2):
+                for oz in range(-1, 2):
+                    nx, ny, nz = cx + ox, cy + oy, cz + oz
+                    t = _cell_key(nx, ny, nz, dims, mask)
+                    for e in range(start[t], start[t + 1]):
+                        b = order[e]
+                        if b >= m + k or (cells[b, 0] != nx or cells[b, 1] != ny
+                                          or cells[b, 2] != nz):
+                            continue  # only old points and earlier new ones count
+                        d = (new[k, 0] - both[b, 0]) ** 2 + (new[k, 1] - both[b, 1]) ** 2 \
+                            + (new[k, 2] - both[b, 2]) ** 2
+                        if d < g2:
+                            out[k] = True
+    return out
 
 
 @jit
@@ -217,13 +263,14 @@ class NeighbourList:
         if died is not None and len(died):
             _strike(np.asarray(died, np.int64), self.nbr, self.cnt)
         born = np.zeros(0, np.int64) if born is None else np.asarray(born, np.int64)
-        if len(born) and not self._refresh(P, live, born):
-            return True
         self.live = live
+        fresh = born
         if len(live):
             movers = _movers(P, live, self.P_ref, (self.skin / 3.0) ** 2)
-            if len(movers) and not self._refresh(P, live, movers):
-                return True
+            if len(movers):
+                fresh = np.union1d(born, movers) if len(born) else movers
+        if len(fresh) and not self._refresh(P, live, fresh):
+            return True
         return False
 
     def _refresh(self, P: np.ndarray, live: np.ndarray, slots: np.ndarray) -> bool:

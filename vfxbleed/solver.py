@@ -35,7 +35,7 @@ from .forces.pressure import density
 from .forces.surface_tension import surface_tension_acceleration
 from .io.base import FrameData
 from .kernels import KERNEL_IDS
-from .neighbours import NeighbourList, count_within
+from .neighbours import NeighbourList, count_within, crowded
 from .numba_config import jit, pjit, prange
 from .spawning.disk_offset import disk_offsets
 from .spawning.gushing import gush_velocities
@@ -487,18 +487,7 @@ class Simulation:
         old = self.state.P[self.state.alive]
         P_new = P_new.copy()
         for _ in range(tries):
-            if len(P_new) * (len(old) + len(P_new)) <= 4_000_000:
-                blocked = crowded(P_new, old, gap * gap)
-            else:
-                from scipy.spatial import cKDTree
-
-                blocked = np.zeros(len(P_new), dtype=bool)
-                if len(old):
-                    d, _ = cKDTree(old).query(P_new, k=1)
-                    blocked |= d < gap
-                pairs = cKDTree(P_new).query_pairs(gap, output_type="ndarray")
-                if len(pairs):
-                    blocked[pairs.max(axis=1)] = True  # the later of each pair moves
+            blocked = crowded(P_new, old, gap)
             if not blocked.any():
                 break
             P_new[blocked] += spacing * normal[blocked]
@@ -545,24 +534,3 @@ class Simulation:
         sched.advance(due)
         return due, expired
 
-
-@jit
-def crowded(new, old, gap2):
-    """(k,) bool: new points closer than sqrt(gap2) to an old point or to an earlier new
-    one (the later of each close pair moves)."""
-    out = np.zeros(len(new), dtype=np.bool_)
-    for k in range(len(new)):
-        for j in range(len(old)):
-            d = (new[k, 0] - old[j, 0]) ** 2 + (new[k, 1] - old[j, 1]) ** 2 \
-                + (new[k, 2] - old[j, 2]) ** 2
-            if d < gap2:
-                out[k] = True
-                break
-        if not out[k]:
-            for j in range(k):
-                d = (new[k, 0] - new[j, 0]) ** 2 + (new[k, 1] - new[j, 1]) ** 2 \
-                    + (new[k, 2] - new[j, 2]) ** 2
-                if d < gap2:
-                    out[k] = True
-                    break
-    return out
