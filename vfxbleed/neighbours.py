@@ -226,14 +226,14 @@ class NeighbourList:
 
     support : kernel support radius H (m)
     skin : extra search distance (m)
-    nbr (n, cap) int64, cnt (n,) int64 : the rows, by slot
+    nbr (n, cap) int32 (int64 past 2^31 slots), cnt (n,) int32 : the rows, by slot
     """
 
     def __init__(self, support: float, skin: float):
         self.support = float(support)
         self.skin = float(skin)
-        self.nbr = np.zeros((0, 1), dtype=np.int64)
-        self.cnt = np.zeros(0, dtype=np.int64)
+        self.nbr = np.zeros((0, 1), dtype=np.int32)
+        self.cnt = np.zeros(0, dtype=np.int32)
         self.live = np.zeros(0, dtype=np.int64)
         self.P_ref = np.zeros((0, 3))
         self.builds = 0
@@ -300,8 +300,9 @@ class NeighbourList:
         per = np.bincount(pairs.ravel(), minlength=len(pts)) if len(pairs) else np.zeros(1, int)
         # room for births between builds: half as many again, and at least 16 more
         cap = int(max(per.max(initial=0) * 1.5, per.max(initial=0) + 16))
-        self.nbr = np.zeros((n, cap), dtype=np.int64)
-        self.cnt = np.zeros(n, dtype=np.int64)
+        index = np.int32 if n < 2 ** 31 else np.int64  # half the memory traffic
+        self.nbr = np.zeros((n, cap), dtype=index)
+        self.cnt = np.zeros(n, dtype=np.int32)
         _fill_rows(pairs, self.live, self.nbr, self.cnt)
         _sort_rows(self.nbr, self.cnt)
 
