@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vfxbleed.neighbours import NeighbourList, crowded
+from vfxbleed.neighbours import NeighbourList, make_room
 
 
 def _check(nb, P, alive, H):
@@ -43,16 +43,21 @@ def test_rows_hold_every_pair_within_the_support(seed):
     assert rebuilt < 10  # births, deaths and movers are handled without full rebuilds
 
 
-def test_crowded_marks_points_too_close_to_old_or_earlier_new_points():
-    old = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    new = np.array([[0.05, 0.0, 0.0],   # near old[0]
-                    [0.5, 0.0, 0.0],    # free
-                    [0.52, 0.0, 0.0],   # near new[1], the later of the pair
-                    [-3.0, 2.0, 1.0]])  # free, outside the old points' box
-    assert crowded(new, old, 0.1).tolist() == [True, False, True, False]
+def test_make_room_moves_new_points_clear_of_old_and_earlier_ones():
     rng = np.random.default_rng(4)
-    a, b = rng.uniform(0, 1, (300, 3)), rng.uniform(0, 1, (40, 3))
-    d_old = np.min(np.linalg.norm(b[:, None] - a[None], axis=2), axis=1)
-    d_new = np.array([np.min(np.linalg.norm(b[:k] - b[k], axis=1), initial=np.inf)
-                      for k in range(len(b))])
-    np.testing.assert_array_equal(crowded(b, a, 0.07), (d_old < 0.07) | (d_new < 0.07))
+    old = rng.uniform(0, 1, (400, 3))
+    new = np.repeat(rng.uniform(0.3, 0.7, (1, 3)), 5, axis=0)  # five births at one spot
+    normal = np.tile([0.0, 1.0, 0.0], (5, 1))
+    gap, step = 0.08, 0.1
+    out = make_room(new, normal, old, gap, step, 20)
+    np.testing.assert_array_equal(out[:, [0, 2]], new[:, [0, 2]])  # moved along the normal
+    moved = (out[:, 1] - new[:, 1]) / step
+    np.testing.assert_allclose(moved, np.round(moved), atol=1e-9)  # whole steps
+    for k in range(5):
+        assert np.linalg.norm(old - out[k], axis=1).min() >= gap
+        if k:
+            assert np.linalg.norm(out[:k] - out[k], axis=1).min() >= gap
+    # a point already clear stays put; the try limit is respected
+    assert (make_room(new[:1] + 5.0, normal[:1], old, gap, step, 20) == new[:1] + 5.0).all()
+    capped = make_room(new, normal, old, gap, step, 1)
+    assert np.all(capped[:, 1] - new[:, 1] <= step + 1e-12)

@@ -132,33 +132,44 @@ def _cell_of(x, lo, R):
 @jit
 def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
     """Rows of the slots ``born`` from the live particles within R (m), found through a
-    hashed grid (:func:`grid_build`); each is appended to its older neighbours' rows
-    (pairs of two fresh slots are written from both sides by their own scans). Returns
-    False if a row would overflow (the caller rebuilds)."""
+    hashed grid (:func:`grid_build`, its points copied in bucket order so that a cell's
+    particles are read from consecutive memory); each is appended to its older
+    neighbours' rows (pairs of two fresh slots are written from both sides by their own
+    scans). Returns False if a row would overflow (the caller rebuilds)."""
     cap = nbr.shape[1]
     lo, dims, cells, start, order = grid_build(P, live, R)
     mask = len(start) - 2
+    k = len(live)
+    sp = np.empty((k, 3))
+    sc = np.empty((k, 3), dtype=np.int64)
+    ss = np.empty(k, dtype=np.int64)
+    for e in range(k):
+        b = order[e]
+        ss[e] = live[b]
+        for d in range(3):
+            sp[e, d] = P[live[b], d]
+            sc[e, d] = cells[b, d]
     R2 = R * R
     for a in range(len(born)):
         i = born[a]
-        cx = _cell_of(P[i, 0], lo[0], R)
-        cy = _cell_of(P[i, 1], lo[1], R)
-        cz = _cell_of(P[i, 2], lo[2], R)
+        xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
+        cx = _cell_of(xi, lo[0], R)
+        cy = _cell_of(yi, lo[1], R)
+        cz = _cell_of(zi, lo[2], R)
         for ox in range(-1, 2):
             for oy in range(-1, 2):
                 for oz in range(-1, 2):
                     nx, ny, nz = cx + ox, cy + oy, cz + oz
                     t = _cell_key(nx, ny, nz, dims, mask)
                     for e in range(start[t], start[t + 1]):
-                        b = order[e]
-                        if cells[b, 0] != nx or cells[b, 1] != ny or cells[b, 2] != nz:
+                        if sc[e, 0] != nx or sc[e, 1] != ny or sc[e, 2] != nz:
                             continue
-                        j = live[b]
+                        j = ss[e]
                         if j == i:
                             continue
-                        dx = P[i, 0] - P[j, 0]
-                        dy = P[i, 1] - P[j, 1]
-                        dz = P[i, 2] - P[j, 2]
+                        dx = xi - sp[e, 0]
+                        dy = yi - sp[e, 1]
+                        dz = zi - sp[e, 2]
                         if dx * dx + dy * dy + dz * dz < R2:
                             if cnt[i] >= cap:
                                 return False
@@ -169,40 +180,52 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
                                     return False
                                 nbr[j, cnt[j]] = i
                                 cnt[j] += 1
-        P_ref[i, 0] = P[i, 0]
-        P_ref[i, 1] = P[i, 1]
-        P_ref[i, 2] = P[i, 2]
+        P_ref[i, 0] = xi
+        P_ref[i, 1] = yi
+        P_ref[i, 2] = zi
     return True
 
 
 @jit
-def crowded(new, old, gap):
-    """(k,) bool: points of ``new`` (k, 3) closer than ``gap`` (m) to a point of ``old``
-    (m, 3) or to an earlier point of ``new`` (the later of each close pair is marked)."""
-    out = np.zeros(len(new), dtype=np.bool_)
-    both = np.concatenate((old, new))
-    m = len(old)
-    lo, dims, cells, start, order = grid_build(both, np.arange(len(both)), gap)
-    mask = len(start) - 2
+def make_room(new, normal, old, gap, step, tries):
+    """Move each point of ``new`` (k, 3), in order, out along its ``normal`` (k, 3) by
+    ``step`` (m) at a time (at most ``tries`` times) until no point of ``old`` (m, 3) and
+    no already placed new point is closer than ``gap`` (m). Returns the moved copy."""
+    out = new.copy()
+    if len(old):
+        lo, dims, cells, start, order = grid_build(old, np.arange(len(old)), gap)
+        mask = len(start) - 2
     g2 = gap * gap
-    for k in range(len(new)):
-        cx = _cell_of(new[k, 0], lo[0], gap)
-        cy = _cell_of(new[k, 1], lo[1], gap)
-        cz = _cell_of(new[k, 2], lo[2], gap)
-        for ox in range(-1, 2):
-            for oy in range(-1, 2):
-                for oz in range(-1, 2):
-                    nx, ny, nz = cx + ox, cy + oy, cz + oz
-                    t = _cell_key(nx, ny, nz, dims, mask)
-                    for e in range(start[t], start[t + 1]):
-                        b = order[e]
-                        if b >= m + k or (cells[b, 0] != nx or cells[b, 1] != ny
-                                          or cells[b, 2] != nz):
-                            continue  # only old points and earlier new ones count
-                        d = (new[k, 0] - both[b, 0]) ** 2 + (new[k, 1] - both[b, 1]) ** 2 \
-                            + (new[k, 2] - both[b, 2]) ** 2
-                        if d < g2:
-                            out[k] = True
+    for k in range(len(out)):
+        for _ in range(tries):
+            blocked = False
+            for j in range(k):
+                d = (out[k, 0] - out[j, 0]) ** 2 + (out[k, 1] - out[j, 1]) ** 2 \
+                    + (out[k, 2] - out[j, 2]) ** 2
+                if d < g2:
+                    blocked = True
+                    break
+            if not blocked and len(old):
+                cx = _cell_of(out[k, 0], lo[0], gap)
+                cy = _cell_of(out[k, 1], lo[1], gap)
+                cz = _cell_of(out[k, 2], lo[2], gap)
+                for ox in range(-1, 2):
+                    for oy in range(-1, 2):
+                        for oz in range(-1, 2):
+                            nx, ny, nz = cx + ox, cy + oy, cz + oz
+                            t = _cell_key(nx, ny, nz, dims, mask)
+                            for e in range(start[t], start[t + 1]):
+                                b = order[e]
+                                if cells[b, 0] != nx or cells[b, 1] != ny or cells[b, 2] != nz:
+                                    continue
+                                d = (out[k, 0] - old[b, 0]) ** 2 + (out[k, 1] - old[b, 1]) ** 2 \
+                                    + (out[k, 2] - old[b, 2]) ** 2
+                                if d < g2:
+                                    blocked = True
+            if not blocked:
+                break
+            for d in range(3):
+                out[k, d] += step * normal[k, d]
     return out
 
 

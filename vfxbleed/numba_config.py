@@ -9,7 +9,9 @@ bundled TBB made a 1k-particle step 80x slower. Kernels are compiled with
 """
 from __future__ import annotations
 
+import functools
 import os
+import types
 
 import numba
 
@@ -17,5 +19,37 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
 jit = numba.njit(cache=True, fastmath=False)
-pjit = numba.njit(cache=True, parallel=True, fastmath=False)
 prange = numba.prange
+
+# Below this many particles a kernel runs on the calling thread: waking the pool costs
+# 10-50 us per launch on an idle machine and milliseconds on a loaded one, more than a
+# second thread saves on a 0.1 ms loop. Every kernel gathers per particle, so both
+# variants give bit-identical results.
+PARALLEL_MIN = 8192
+_work = [PARALLEL_MIN]
+
+
+def set_work(particles: int) -> None:
+    """Tell the kernels how many particles the coming calls process."""
+    _work[0] = int(particles)
+
+
+def pjit(fn):
+    """A kernel compiled twice, parallel (``prange`` over threads) and serial, each cached;
+    calls take the parallel one when the work set by :func:`set_work` is large enough and
+    more than one thread is allowed."""
+    parallel = numba.njit(cache=True, parallel=True, fastmath=False)(fn)
+    clone = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial",
+                               fn.__defaults__, fn.__closure__)
+    clone.__qualname__ = fn.__qualname__ + "_serial"  # its own cache file
+    clone.__module__ = fn.__module__
+    serial = numba.njit(cache=True, fastmath=False)(clone)
+
+    @functools.wraps(fn)
+    def call(*args):
+        if _work[0] >= PARALLEL_MIN and numba.get_num_threads() > 1:
+            return parallel(*args)
+        return serial(*args)
+
+    call.parallel, call.serial = parallel, serial
+    return call

@@ -35,8 +35,8 @@ from .forces.pressure import density
 from .forces.surface_tension import surface_tension_acceleration
 from .io.base import FrameData
 from .kernels import KERNEL_IDS
-from .neighbours import NeighbourList, count_within, crowded
-from .numba_config import jit, pjit, prange
+from .neighbours import NeighbourList, count_within, make_room
+from .numba_config import jit, pjit, prange, set_work
 from .spawning.disk_offset import disk_offsets
 from .spawning.gushing import gush_velocities
 from .params import BakeParams
@@ -343,6 +343,7 @@ class Simulation:
             bank.update(s.P, live)
             self.ready = True
         live = np.flatnonzero(s.alive)
+        set_work(len(live))
         boundary_terms(live, bank.distance, bank.normal, bank.hit, self.halfspace.d,
                        self.halfspace.phi, self.halfspace.dphi, p.fluid.rest_density,
                        self.rho_b, self.grad_b)
@@ -478,20 +479,16 @@ class Simulation:
         return lagrange_derivative(ts, ps, ts[-1])
 
     def make_room(self, P_new: np.ndarray, normal: np.ndarray, tries: int = 6) -> np.ndarray:
-        """Spawn points (k, 3) moved out along their normals (k, 3) until no live particle
-        (nor another new one) is closer than 0.8 spacings: blood welling out of a wound sits
-        on the blood already there instead of overlapping it, which would blast both apart
-        through the stiff equation of state (the report's "exploding" overlaps, 4.4)."""
+        """Spawn points (k, 3), each in turn moved out along its normal (k, 3), a spacing
+        at a time, until no live particle nor an already placed new one is closer than
+        0.8 spacings: blood welling out of a wound sits on the blood already there
+        instead of overlapping it, which would blast both apart through the stiff
+        equation of state (the report's "exploding" overlaps, 4.4)."""
         spacing = self.scene.params.particle_spacing
-        gap = 0.8 * spacing
-        old = self.state.P[self.state.alive]
-        P_new = P_new.copy()
-        for _ in range(tries):
-            blocked = crowded(P_new, old, gap)
-            if not blocked.any():
-                break
-            P_new[blocked] += spacing * normal[blocked]
-        return P_new
+        old = np.ascontiguousarray(self.state.P[self.state.alive])
+        return make_room(np.ascontiguousarray(P_new, dtype=np.float64),
+                         np.ascontiguousarray(normal, dtype=np.float64), old, 0.8 * spacing,
+                         spacing, tries)
 
     def spawn(self) -> tuple[np.ndarray, np.ndarray]:
         """Expire particles past their lifetime and give due slots a birth. Returns the
