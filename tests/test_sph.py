@@ -200,3 +200,16 @@ def test_dam_break_front_follows_koshizuka_oka_1996():
     assert rel.mean() < 0.12, report
     assert rel.max() < 0.25, report
     assert np.all(Z >= data[:, 1] - 0.05), report
+
+
+@pytest.mark.parametrize("kernel", ["cubic_spline", "wendland_c2"])
+def test_vectorised_kernels_equal_the_compiled_ones(kernel):
+    """The numpy forms (tables, splatting) and the numba forms (forces) are one kernel."""
+    from vfxbleed.kernels import KERNEL_IDS, kernel_dw, kernel_w
+
+    r = np.linspace(0.0, 1.3, 2001) * 0.02
+    kind = KERNEL_IDS[kernel]
+    np.testing.assert_allclose(w(r, 0.02, kernel), [kernel_w(x, 0.02, kind) for x in r],
+                               rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(dw(r, 0.02, kernel), [kernel_dw(x, 0.02, kind) for x in r],
+                               rtol=1e-12, atol=1e-7)
