@@ -13,7 +13,7 @@ One substep (symplectic Euler, "kick then drift"), from t to t + dt:
  4. colliders move to t + dt; particles past their lifetime expire and due slots are
     born at the emitters as they are at t + dt
  5. collider queries at the new positions (newborns included: one query per substep),
-    collision response and film drag (for all but the newborns)
+    collision response and film drag (newborns: the response only, with no friction)
  6. neighbour rows: the dead struck out, newborns and particles that moved far given
     fresh rows (a full rebuild only when that would cost more)
 Births at t = 0 happen before the first substep.
@@ -391,10 +391,13 @@ class Simulation:
                 self.put_back_swept(q, old)
             contact(s.P, s.v, old, q.normal, q.distance, q.velocity, q.hit, self.radius,
                     p.collision.restitution, friction, p.collision.film_band, collided, pushed)
+            if len(born):  # newborns are kept outside too, their start velocity untouched
+                contact(s.P, s.v, born, q.normal, q.distance, q.velocity, q.hit, self.radius,
+                        p.collision.restitution, 0.0, 0.0, collided, pushed)
             if ci in self.scene.adhesive and self.moving and q.face is not None:
                 # only a moving skin can sweep over a particle: static bakes skip the record
                 self.remember_contacts(q, old)
-        bank.moved(old, pushed[old], [0.0] * len(bank), dt)  # pushed toward other surfaces
+        bank.moved(everyone, pushed[everyone], [0.0] * len(bank), dt)  # toward other surfaces
         nb.update(s.P, everyone, born=born, died=died)              # 6
         self.max_speed = float(np.sqrt(np.max(np.einsum("ij,ij->i", s.v[everyone],
                                                         s.v[everyone])))) if len(everyone) else 0.0
