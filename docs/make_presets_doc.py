@@ -64,9 +64,18 @@ def valid_values(default, meta: dict) -> str:
     if isinstance(default, tuple):
         if meta.get("item") is str:
             return "list of names"
-        if meta.get("length") is not None:
-            return f"{meta['length']} numbers"
-        return "list (see description)"
+        length = meta.get("length")
+        if meta.get("item") == "point":
+            shape = "list of `[x, y, z]`"
+        elif length is not None:
+            counts = (length,) if isinstance(length, int) else length
+            shape = " or ".join("`[]`" if n == 0 else f"{n} numbers" for n in counts)
+        else:
+            return "list (see description)"
+        lo, hi = meta.get("min"), meta.get("max")
+        if lo is not None and hi is not None:
+            shape += f" in [{number(lo)}, {number(hi)}]"
+        return shape
     if isinstance(default, str):
         return "any name"
     lo, hi = meta.get("min"), meta.get("max")

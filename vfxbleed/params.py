@@ -13,10 +13,13 @@ from typing import Any
 
 def param(default: Any, doc: str, unit: str = "", *, min: float | None = None,
           max: float | None = None, min_exclusive: bool = False,
-          choices: tuple[str, ...] | None = None, length: int | None = None,
-          item: type = float) -> Any:
-    """A dataclass field with its documentation, unit and valid range (``item``: the type
-    of a list field's entries, float or str)."""
+          choices: tuple[str, ...] | None = None, length: int | tuple[int, ...] | None = None,
+          item: type | str = float) -> Any:
+    """A dataclass field with its documentation, unit and valid range.
+
+    List fields: ``item`` is the type of the entries (float, str, or ``"point"`` for a
+    list of [x, y, z]); ``length`` the allowed entry counts; ``min``/``max`` bound every
+    number in the list."""
     meta = dict(doc=doc, unit=unit, min=min, max=max, min_exclusive=min_exclusive,
                 choices=choices, length=length, item=item)
     return field(default=default, metadata=meta)
@@ -56,7 +59,8 @@ class SolverParams:
     substep: float = param(0.003, "Largest fluid substep (the report's 3 ms); the CFL limit may "
                            "make it smaller", "s", min=1e-6, max=0.1)
     cfl: float = param(0.4, "Courant number for the adaptive substep", "", min=0.01, max=1.0)
-    gravity: tuple = param((0.0, -9.81, 0.0), "Gravity vector (+Y up)", "m/s^2", length=3)
+    gravity: tuple = param((0.0, -9.81, 0.0), "Gravity vector (+Y up)", "m/s^2", length=3,
+                           min=-1000.0, max=1000.0)
     neighbour_skin: float = param(0.2, "Verlet skin added to the neighbour search radius, as a "
                                   "fraction of the support radius", "", min=0.0, max=2.0)
 
@@ -76,9 +80,11 @@ class CollisionParams:
     expansion: float = param(2.0, "Particle expansion radius for finding nearby surfaces, in "
                              "particle radii (used by adhesion)", "r", min=0.0, max=20.0)
     ground: bool = param(True, "Infinite ground plane at ground_height")
-    ground_height: float = param(0.0, "Height of the ground plane", "m")
-    box_min: tuple = param((), "Lower corner of an axis-aligned container box (empty: none)", "m")
-    box_max: tuple = param((), "Upper corner of the container box (empty: none)", "m")
+    ground_height: float = param(0.0, "Height of the ground plane", "m", min=-1e4, max=1e4)
+    box_min: tuple = param((), "Lower corner of an axis-aligned container box (empty: none)", "m",
+                           length=(0, 3), min=-1e4, max=1e4)
+    box_max: tuple = param((), "Upper corner of the container box (empty: none)", "m",
+                           length=(0, 3), min=-1e4, max=1e4)
 
 
 @dataclass(frozen=True)
@@ -93,7 +99,8 @@ class WoundParams:
     landmarks: tuple = param((), "More landmarks that get the same wound (e.g. both eyes)",
                              item=str)
     length: float = param(0.05, "Length of a cut along the landmark's tangent", "m", min=0.0, max=5.0)
-    points: tuple = param((), "Explicit cut polyline as [[x,y,z], ...] (overrides landmark)", "m")
+    points: tuple = param((), "Explicit cut polyline as [[x,y,z], ...] (overrides landmark)", "m",
+                          item="point", min=-1e4, max=1e4)
     emitter_spacing: float = param(2.0, "Spacing of emitters along a cut, in particle radii", "r",
                                    min=0.5, max=100.0)
     offset: float = param(0.0, "Extra spawn offset along the normal beyond one particle radius", "m",
@@ -176,7 +183,7 @@ class AdhesionParams:
     skew: float = param(-5.0, "skew_normal: skewness alpha (report: 5 or -5)", "", min=-100.0,
                         max=100.0)
     scale: tuple = param((1.0, 1.0, 1.0), "Per-axis scale factors of the adhesion force (X, Y, Z)",
-                         "", length=3)
+                         "", length=3, min=-1000.0, max=1000.0)
     neighbour_scaling: bool = param(False, "Divide the Y component by sqrt(neighbour count) "
                                     "(report 4.1.2)")
     gravity_cone: float = param(0.0, "No adhesion where the skin faces up within this angle "
@@ -248,6 +255,9 @@ class BakeParams:
     adhesion: AdhesionParams = field(default_factory=AdhesionParams)
     surface_tension: SurfaceTensionParams = field(default_factory=SurfaceTensionParams)
     animation: AnimationParams = field(default_factory=AnimationParams)
+    source: str = field(default="preset", compare=False)
+    """Where the values came from (the preset file and --set overrides), named by errors
+    that only the scene can find (a landmark the mesh lacks); not a preset key."""
 
     @property
     def particle_spacing(self) -> float:
@@ -268,6 +278,25 @@ class BakeParams:
     def support_radius(self) -> float:
         """Kernel support radius (m)."""
         return self.solver.support_ratio * self.solver.particle_radius
+
+
+def check_params(params: BakeParams) -> tuple[str, Any, str] | None:
+    """The first disagreement between fields that are each in range, as (dotted key, value,
+    problem), or None: ranges that must be ordered and the container box's two corners."""
+    s, c = params.spawn, params.collision
+    if s.disk_max > 0.0 and s.disk_min > s.disk_max:
+        return "spawn.disk_min", s.disk_min, f"must be <= spawn.disk_max = {s.disk_max}"
+    if s.gush_cone_min > s.gush_cone_max:
+        return "spawn.gush_cone_min", s.gush_cone_min, f"must be <= spawn.gush_cone_max = {s.gush_cone_max}"
+    if bool(c.box_min) != bool(c.box_max):
+        key = "collision.box_max" if c.box_min else "collision.box_min"
+        return key, (), "the box needs both corners, box_min and box_max (or neither)"
+    if c.box_min and not all(lo < hi for lo, hi in zip(c.box_min, c.box_max)):
+        return ("collision.box_min", c.box_min,
+                f"must be below collision.box_max = {c.box_max} on every axis")
+    if len(params.wound.points) == 1:
+        return "wound.points", params.wound.points, "a cut polyline needs at least 2 points"
+    return None
 
 
 def field_info(cls: type) -> list[tuple[str, Any, dict]]:
@@ -293,9 +322,9 @@ def check_value(cls: type, name: str, value: Any) -> tuple[Any, str | None]:
     elif isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return value, "expected a number"
-        value = float(value)
-        if not math.isfinite(value):
+        if not _finite(value):  # before float(): a 400-digit TOML integer overflows it
             return value, "expected a finite number"
+        value = float(value)
     elif isinstance(default, str):
         if not isinstance(value, str):
             return value, "expected a string"
@@ -308,30 +337,58 @@ def check_value(cls: type, name: str, value: Any) -> tuple[Any, str | None]:
             if not all(isinstance(v, str) for v in value):
                 return value, "expected a list of strings"
             return tuple(value), None
-        value = _to_tuple(value)
-        if value is None:
-            return value, "expected a list of numbers"
-        if meta.get("length") is not None and len(value) != meta["length"]:
-            return value, f"expected {meta['length']} numbers"
+        if meta.get("item") == "point":
+            points = _to_tuple(value, depth=2)
+            if points is None or any(not isinstance(p, tuple) or len(p) != 3 for p in points):
+                return value, "expected a list of points [[x, y, z], ...] of finite numbers"
+            return _check_range(meta, points, [x for p in points for x in p])
+        numbers = _to_tuple(value, depth=1)
+        if numbers is None:
+            return value, "expected a list of finite numbers"
+        length = meta.get("length")
+        counts = (length,) if isinstance(length, int) else length
+        if counts is not None and len(numbers) not in counts:
+            return numbers, "expected " + " or ".join("[] (none)" if n == 0 else f"{n} numbers"
+                                                      for n in counts)
+        return _check_range(meta, numbers, numbers)
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        lo, hi = meta.get("min"), meta.get("max")
-        if lo is not None and (value < lo or (meta.get("min_exclusive") and value == lo)):
-            rel = ">" if meta.get("min_exclusive") else ">="
-            return value, f"out of range: must be {rel} {lo}"
-        if hi is not None and value > hi:
-            return value, f"out of range: must be <= {hi}"
+        return _check_range(meta, value, [value])
     return value, None
 
 
-def _to_tuple(value: Any) -> tuple | None:
+def _check_range(meta: dict, value: Any, numbers: list) -> tuple[Any, str | None]:
+    """(value, None), or (value, problem) when one of ``numbers`` is outside the field's
+    [min, max] (every entry of a list field)."""
+    lo, hi = meta.get("min"), meta.get("max")
+    every = "every entry " if isinstance(value, tuple) else ""
+    for x in numbers:
+        if lo is not None and (x < lo or (meta.get("min_exclusive") and x == lo)):
+            rel = ">" if meta.get("min_exclusive") else ">="
+            return value, f"out of range: {every}must be {rel} {lo}"
+        if hi is not None and x > hi:
+            return value, f"out of range: {every}must be <= {hi}"
+    return value, None
+
+
+def _finite(x: int | float) -> bool:
+    """A number that converts to a finite float (huge TOML integers do not)."""
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
+def _to_tuple(value: Any, depth: int) -> tuple | None:
+    """Nested lists of finite numbers, at most ``depth`` levels, as tuples of floats;
+    None for anything else (strings, tables, deeper nesting, NaN, inf)."""
     out = []
     for item in value:
         if isinstance(item, (list, tuple)):
-            sub = _to_tuple(item)
+            sub = _to_tuple(item, depth - 1) if depth > 1 else None
             if sub is None:
                 return None
             out.append(sub)
-        elif isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+        elif isinstance(item, bool) or not isinstance(item, (int, float)) or not _finite(item):
             return None
         else:
             out.append(float(item))

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import PresetError
-from .params import FLUIDS, SECTIONS, BakeParams, check_value, field_info
+from .params import FLUIDS, SECTIONS, BakeParams, check_params, check_value, field_info
 
 PRESET_DIR = Path(os.environ.get("VFXBLEED_PRESETS", Path(__file__).resolve().parent.parent / "presets"))
 
@@ -42,9 +42,15 @@ def read_toml(path: Path) -> dict:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as exc:
-        raise PresetError(str(path), "toml", "", f"not valid TOML: {exc}") from None
+        raise PresetError(str(path), "", None, f"not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8 text (TOML 1.0, "Spec")
+        raise PresetError(str(path), "", None, f"not valid TOML: not UTF-8 text (byte "
+                          f"{exc.object[exc.start]:#04x} at offset {exc.start})") from None
+    except RecursionError:
+        raise PresetError(str(path), "", None, "not valid TOML for a preset: arrays or tables "
+                          "nested too deeply") from None
     except OSError as exc:
-        raise PresetError(str(path), "file", "", f"cannot read: {exc.strerror}") from None
+        raise PresetError(str(path), "", None, f"cannot read: {exc.strerror or exc}") from None
 
 
 def apply_overlay(params: BakeParams, overlay: dict, source: str) -> BakeParams:
@@ -57,8 +63,9 @@ def apply_overlay(params: BakeParams, overlay: dict, source: str) -> BakeParams:
             changes["description"] = body
             continue
         if section not in SECTIONS:
-            raise PresetError(source, section, body, f"unknown section; sections are "
-                              f"description, {', '.join(SECTIONS)}")
+            what = "unknown section" if isinstance(body, dict) else "unknown top-level key"
+            raise PresetError(source, section, body, f"{what}; the top level holds "
+                              f"description and the sections {', '.join(SECTIONS)}")
         if not isinstance(body, dict):
             raise PresetError(source, section, body, "expected a table of keys")
         cls = SECTIONS[section]
@@ -83,7 +90,7 @@ def parse_set(expr: str) -> dict:
     """``'solver.frames=12'`` -> ``{'solver': {'frames': 12}}``; values are TOML literals,
     bare words are strings."""
     if "=" not in expr or "." not in expr.split("=", 1)[0]:
-        raise PresetError("--set", expr, "", "expected section.key=value")
+        raise PresetError("--set", "", None, f"{expr!r}: expected section.key=value")
     key, raw = expr.split("=", 1)
     section, name = key.strip().split(".", 1)
     try:
@@ -99,7 +106,11 @@ def load_preset(name_or_path: str, overrides: list[str] = ()) -> BakeParams:
     params = apply_overlay(BakeParams(), read_toml(path), str(path))
     for expr in overrides:
         params = apply_overlay(params, parse_set(expr), f"--set {expr}")
-    return params
+    source = str(path) + "".join(f" --set {expr}" for expr in overrides)
+    problem = check_params(params)
+    if problem:
+        raise PresetError(source, *problem)
+    return dataclasses.replace(params, source=source)
 
 
 def describe(name: str) -> str:

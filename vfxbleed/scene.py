@@ -113,8 +113,13 @@ def _posed(character: Character, animation, time_offset: float) -> Character:
     """``character`` moving with ``animation``, its vertices the pose at the first frame."""
     import dataclasses
 
-    return dataclasses.replace(character, vertices=np.asarray(animation.vertices(time_offset), float),
-                               faces=np.asarray(animation.faces), animation=animation)
+    from .io.mesh import is_inside_out
+
+    vertices = np.asarray(animation.vertices(time_offset), float)
+    if is_inside_out(vertices, animation.faces):  # wind outward, as load_mesh does for static meshes
+        animation.faces = np.asarray(animation.faces)[:, ::-1].copy()
+    return dataclasses.replace(character, vertices=vertices, faces=np.asarray(animation.faces),
+                               animation=animation)
 
 
 def wound_centre(character: Character, mesh: trimesh.Trimesh, params: BakeParams,
@@ -137,7 +142,7 @@ def wound_centre(character: Character, mesh: trimesh.Trimesh, params: BakeParams
                                  "the built-in character; place the wound on this mesh with --at "
                                  "X,Y,Z or --ray OX,OY,OZ,DX,DY,DZ")
             key = "wound.landmark" if name == params.wound.landmark else "wound.landmarks"
-            raise PresetError("preset", key, name, "unknown landmark; landmarks are "
+            raise PresetError(params.source, key, name, "unknown landmark; landmarks are "
                               + ", ".join(sorted(character.landmarks)))
         lm = character.landmarks[name]
         centre, normal = snap(mesh, lm.point)
@@ -173,7 +178,7 @@ def _layout(character: Character, mesh: trimesh.Trimesh, params: BakeParams,
     if w.points and placement.at is None and placement.ray is None:
         pts = np.asarray(w.points, float)
         if pts.ndim != 2 or pts.shape[1] != 3:
-            raise PresetError("preset", "wound.points", list(w.points), "expected [[x, y, z], ...]")
+            raise PresetError(params.source, "wound.points", list(w.points), "expected [[x, y, z], ...]")
         return cut_points(mesh, pts, spacing)
     centre, normal, tangent = wound_centre(character, mesh, params, placement, landmark)
     if w.kind == "point" or (w.kind == "cut" and w.length == 0.0):
@@ -202,7 +207,7 @@ def area_binding(character: Character, mesh: trimesh.Trimesh, params: BakeParams
         groups = character.face_groups or {}
         if w.group not in groups:
             known = ", ".join(sorted(groups)) or "none"
-            raise PresetError("preset", "wound.group", w.group,
+            raise PresetError(params.source, "wound.group", w.group,
                               f"no such group in {character.name}; groups are {known}")
         faces = np.asarray(groups[w.group], dtype=np.int64)
     else:
@@ -214,7 +219,7 @@ def area_binding(character: Character, mesh: trimesh.Trimesh, params: BakeParams
             if radius == 0.0 and name is not None:
                 radius = float(character.landmarks[name].radius)
             if radius == 0.0:
-                raise PresetError("preset", "wound.region_radius", radius,
+                raise PresetError(params.source, "wound.region_radius", radius,
                                   "an area wound placed with --at/--ray needs a region radius > 0")
             closest = trimesh.triangles.closest_point(tri, np.broadcast_to(centre, (len(tri), 3)))
             near |= np.linalg.norm(closest - centre, axis=1) <= radius
@@ -243,7 +248,7 @@ def area_binding(character: Character, mesh: trimesh.Trimesh, params: BakeParams
         if kept >= w.emitters:
             break
     else:
-        raise PresetError("preset", "wound.region_radius", w.region_radius,
+        raise PresetError(params.source, "wound.region_radius", w.region_radius,
                           f"the region holds too little of the surface to place {w.emitters} "
                           "emitters; enlarge it")
     pick = np.concatenate(picks)[:w.emitters]
@@ -264,7 +269,7 @@ def build_scene(params: BakeParams, character: Character, placement: Placement =
     else:
         binding = bind(mesh, emitter_points(character, mesh, params, placement))
     if len(binding) > params.wound.max_emitters:
-        raise PresetError("preset", "wound.max_emitters", params.wound.max_emitters,
+        raise PresetError(params.source, "wound.max_emitters", params.wound.max_emitters,
                           f"the wound needs {len(binding)} emitters; raise wound.max_emitters or "
                           "shorten the wound")
     schedule = make_schedule(params.spawn, len(binding), params.wound.particles_per_emitter,
@@ -283,7 +288,7 @@ def make_colliders(params: BakeParams, character: Character | None) -> list:
         out.append(GroundPlane(height=c.ground_height))
     if c.box_min or c.box_max:
         if len(c.box_min) != 3 or len(c.box_max) != 3:
-            raise PresetError("preset", "collision.box_min/box_max", [c.box_min, c.box_max],
+            raise PresetError(params.source, "collision.box_min/box_max", [c.box_min, c.box_max],
                               "both corners need 3 numbers")
         out.extend(box_walls(c.box_min, c.box_max))
     if character is not None and character.animation is not None:

@@ -67,6 +67,71 @@ def validate_mesh(vertices, faces, source: str) -> tuple[np.ndarray, np.ndarray]
     return V, F
 
 
+# Largest |coordinate| warp's BVH and the float32 caches can hold (numpy finfo float32).
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+# An orientation (see :func:`orientation`) below -this means the surface is inside out.
+# Outward characters measure +0.53 (MakeHuman body, the built-in one) to +1 (a sphere);
+# flat or scattered open sheets about 0, and are left as they are.
+_INSIDE_OUT = 0.25
+
+# First bytes of the formats a mesh file (or a file mistaken for one) may be in.
+_SIGNATURES = ((b"ply", "PLY"), (b"glTF", "GLB"), (b"\x89HDF\r\n\x1a\n", "HDF5 (a vfxbleed cache?)"),
+               (b"solid", "ASCII STL"), (b"{", "glTF (JSON)"))
+_EXTENSIONS = {".ply": "PLY", ".glb": "GLB", ".stl": "STL", ".gltf": "glTF (JSON)", ".obj": "OBJ"}
+
+
+def sniff_format(path: Path) -> str | None:
+    """What the file's first bytes say it is ("PLY", "GLB", "binary STL", "OBJ", ...), or None."""
+    with open(path, "rb") as f:
+        head = f.read(512)
+    for magic, name in _SIGNATURES:
+        if head.lstrip().startswith(magic):
+            return name
+    size = path.stat().st_size
+    if size >= 84 and size == 84 + 50 * int.from_bytes(head[80:84], "little"):
+        return "binary STL"  # 80-byte header, uint32 count, 50 bytes per triangle
+    text = head.decode("ascii", "replace").splitlines()
+    if any(line.split()[:1] in (["v"], ["f"]) for line in text):
+        return "OBJ"
+    return None
+
+
+def _wrong_format(path: Path) -> str:
+    """' (the file looks like X, not Y: rename it)', or '' when nothing better is known."""
+    found = sniff_format(path)
+    expected = _EXTENSIONS.get(path.suffix.lower())
+    if found and expected and not (found.endswith("STL") and expected == "STL") and found != expected:
+        return f"; the file looks like {found}, not {expected}: check its extension"
+    if found is None:
+        return f"; its content is not {expected or 'a mesh format vfxbleed reads'} (garbage or truncated?)"
+    return f"; it starts like {found} but no triangle could be read (truncated?)"
+
+
+def orientation(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """How the faces are wound, from -1 (inside out) to +1 (outward, counter-clockwise seen
+    from outside): the signed volume of the tetrahedra from the area-weighted centroid to
+    each face over their unsigned sum. About 0 for flat sheets and scattered soups.
+
+    vertices : (V, 3) float; faces : (F, 3) int. O(F), chunked to bound memory.
+    """
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    cross = np.cross(b - a, c - a)
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    total_area = area.sum()
+    if not total_area > 0.0:
+        return 0.0
+    centre = ((a + b + c) / 3.0 * area[:, None]).sum(axis=0) / total_area
+    six_vol = np.einsum("ij,ij->i", a - centre, cross)
+    unsigned = np.abs(six_vol).sum()
+    return float(six_vol.sum() / unsigned) if unsigned > 0.0 else 0.0
+
+
+def is_inside_out(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """True when the faces are clearly wound inward (every normal pointing in)."""
+    return orientation(np.asarray(vertices, np.float64), np.asarray(faces)) < -_INSIDE_OUT
+
+
 def _flatten(loaded, source: str) -> trimesh.Trimesh:
     """One Trimesh from whatever trimesh.load returned; a Scene keeps its node transforms."""
     if isinstance(loaded, trimesh.Scene):
@@ -118,10 +183,14 @@ def load_mesh(path, scale: float = 1.0) -> trimesh.Trimesh:
     scale : float > 0, multiplies every coordinate (e.g. 0.01 for centimetres)
 
     Returns a ``trimesh.Trimesh`` (vertices (V, 3) float64 metres, faces (F, 3) int64)
-    in the file's vertex order (no merging, see module docstring).
+    in the file's vertex order (no merging, see module docstring). An inside-out mesh
+    (:func:`is_inside_out`) has every face's winding reversed, so normals point out;
+    ``metadata["flipped_normals"]`` says whether that was done.
     Raises :class:`MeshError` naming ``path`` when the scale is not a positive finite
-    number, the file is missing or unreadable, or the mesh is empty, has no faces, or
-    has NaN/infinite coordinates or bad face indices.
+    number, the file is missing or unreadable (the message says when the content looks
+    like another format than the extension), or the mesh is empty, has no faces, has
+    NaN/infinite coordinates or ones beyond float32, bad face indices, or only
+    zero-area triangles.
     """
     source = str(path)
     try:
@@ -146,13 +215,27 @@ def load_mesh(path, scale: float = 1.0) -> trimesh.Trimesh:
     except MeshError:
         raise
     except Exception as e:  # trimesh raises ValueError, KeyError, IndexError, struct.error...
-        raise MeshError(f"{source}: cannot parse mesh file ({type(e).__name__}: {e})") from None
+        raise MeshError(f"{source}: cannot parse mesh file ({type(e).__name__}: {e})"
+                        f"{_wrong_format(p)}") from None
 
-    mesh = _flatten(loaded, source)
+    try:
+        mesh = _flatten(loaded, source)
+    except MeshError as e:
+        raise MeshError(f"{e}{_wrong_format(p)}") from None
     V, F = validate_mesh(mesh.vertices, mesh.faces, source)
     V = V * s
-    if not np.isfinite(V).all():
-        raise MeshError(f"{source}: coordinates overflow after scaling by {s!r}")
+    big = float(np.abs(V).max())
+    if not big <= _FLOAT32_MAX:
+        raise MeshError(f"{source}: coordinates up to {big:.3g} (after scaling by {s!r}) do not fit "
+                        f"float32 (max {_FLOAT32_MAX:.3g}), which the collider and caches use")
+    area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    if not (area > 0.0).any():
+        raise MeshError(f"{source}: all {len(F)} triangles have zero area (degenerate: collinear "
+                        "or repeated vertices), so there is no surface to bleed on")
+    flipped = is_inside_out(V, F)
+    if flipped:  # inside out (every face clockwise seen from outside): wind them outward
+        F = F[:, ::-1].copy()
     out = trimesh.Trimesh(vertices=V, faces=F, process=False)
     out.metadata["face_groups"] = dict(mesh.metadata.get("face_groups", {}))
+    out.metadata["flipped_normals"] = bool(flipped)
     return out
