@@ -45,26 +45,31 @@ def count_within(P, live, nbr, cnt, H, out):
 
 @jit
 def _fill_rows(pairs, live, nbr, cnt):
+    """Rows from the pairs (local indices into ``live``), each row in ascending slot
+    order (neighbours are then read from memory in order): both directions of every
+    pair are counting-sorted by their target first, then appended to their source row."""
+    k = len(live)
+    start = np.zeros(k + 1, dtype=np.int64)
     for e in range(pairs.shape[0]):
-        i = live[pairs[e, 0]]
-        j = live[pairs[e, 1]]
-        nbr[i, cnt[i]] = j
-        cnt[i] += 1
-        nbr[j, cnt[j]] = i
-        cnt[j] += 1
-
-
-@pjit
-def _sort_rows(nbr, cnt):
-    """Each row in ascending slot order: neighbours are then read from memory in order."""
-    for i in prange(len(cnt)):
-        for a in range(1, cnt[i]):  # insertion sort: rows are short
-            x = nbr[i, a]
-            b = a - 1
-            while b >= 0 and nbr[i, b] > x:
-                nbr[i, b + 1] = nbr[i, b]
-                b -= 1
-            nbr[i, b + 1] = x
+        start[pairs[e, 0] + 1] += 1
+        start[pairs[e, 1] + 1] += 1
+    for a in range(k):
+        start[a + 1] += start[a]
+    src = np.empty(start[k], dtype=np.int64)
+    for e in range(pairs.shape[0]):
+        a, b = pairs[e, 0], pairs[e, 1]
+        src[start[b]] = a
+        start[b] += 1
+        src[start[a]] = b
+        start[a] += 1
+    e = 0
+    for t in range(k):  # start[t] is now the end of target t's run
+        j = live[t]
+        while e < start[t]:
+            i = live[src[e]]
+            nbr[i, cnt[i]] = j
+            cnt[i] += 1
+            e += 1
 
 
 @jit
@@ -137,7 +142,8 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
     neighbours' rows (pairs of two fresh slots are written from both sides by their own
     scans). Returns False if a row would overflow (the caller rebuilds)."""
     cap = nbr.shape[1]
-    lo, dims, cells, start, order = grid_build(P, live, R)
+    C = 2.0 * R  # cells twice the radius: a sphere touches 2 per axis, 8 in all
+    lo, dims, cells, start, order = grid_build(P, live, C)
     mask = len(start) - 2
     k = len(live)
     sp = np.empty((k, 3))
@@ -153,13 +159,17 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
     for a in range(len(born)):
         i = born[a]
         xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
-        cx = _cell_of(xi, lo[0], R)
-        cy = _cell_of(yi, lo[1], R)
-        cz = _cell_of(zi, lo[2], R)
-        for ox in range(-1, 2):
-            for oy in range(-1, 2):
-                for oz in range(-1, 2):
-                    nx, ny, nz = cx + ox, cy + oy, cz + oz
+        fx = (xi - lo[0]) / C
+        fy = (yi - lo[1]) / C
+        fz = (zi - lo[2]) / C
+        cx, cy, cz = int(math.floor(fx)), int(math.floor(fy)), int(math.floor(fz))
+        sx = 1 if fx - cx >= 0.5 else -1
+        sy = 1 if fy - cy >= 0.5 else -1
+        sz = 1 if fz - cz >= 0.5 else -1
+        for ox in range(2):
+            for oy in range(2):
+                for oz in range(2):
+                    nx, ny, nz = cx + ox * sx, cy + oy * sy, cz + oz * sz
                     t = _cell_key(nx, ny, nz, dims, mask)
                     for e in range(start[t], start[t + 1]):
                         if sc[e, 0] != nx or sc[e, 1] != ny or sc[e, 2] != nz:
@@ -327,5 +337,4 @@ class NeighbourList:
         self.nbr = np.zeros((n, cap), dtype=index)
         self.cnt = np.zeros(n, dtype=np.int32)
         _fill_rows(pairs, self.live, self.nbr, self.cnt)
-        _sort_rows(self.nbr, self.cnt)
 

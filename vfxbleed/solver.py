@@ -269,6 +269,7 @@ class Simulation:
         self.moving = [c for c in scene.colliders if hasattr(c, "max_speed")]
         self.character = scene.colliders[scene.adhesive[0]] if scene.adhesive else None
         self.emitter_history: list[tuple[float, np.ndarray]] = []  # (t, (E, 3) positions)
+        self._static_emitters = None
         self.swept = 0        # particles put back after the skin swept over them
         self.inside = 0       # particles found inside the skin after a substep's response
         self.max_depth = 0.0  # deepest such penetration, m
@@ -510,9 +511,15 @@ class Simulation:
         track = self.moving and params.spawn.motion_velocity != "none"
         if len(due) == 0 and not track:
             return none, expired
-        vertices = self.character.vertices if self.moving else self.scene.vertices
-        P, normal = spawn_positions(vertices, self.scene.faces, self.scene.binding,
-                                    self.radius, params.wound.offset)
+        if self.moving:
+            P, normal = spawn_positions(self.character.vertices, self.scene.faces,
+                                        self.scene.binding, self.radius, params.wound.offset)
+        else:  # a static skin: the emitters never move
+            if self._static_emitters is None:
+                self._static_emitters = spawn_positions(self.scene.vertices, self.scene.faces,
+                                                        self.scene.binding, self.radius,
+                                                        params.wound.offset)
+            P, normal = self._static_emitters
         motion = self.emitter_velocities(P)
         if len(due) == 0:
             return none, expired

@@ -48,18 +48,18 @@ def momentum(P, v, rho, pr2, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
             r2 = dx * dx + dy * dy + dz * dz
             if r2 < H2 and r2 > 0.0:
                 r = math.sqrt(r2)
-                gw = kernel_dw(r, H, kind) / r  # grad W_ij = gw x_ij
+                inv_r = 1.0 / r
+                gw = kernel_dw(r, H, kind) * inv_r  # grad W_ij = gw x_ij
                 vx = ui - v[j, 0]
                 vy = vi - v[j, 1]
                 vz = wi - v[j, 2]
                 vdotx = vx * dx + vy * dy + vz * dz
-                if -vdotx > vmax * r:
-                    vmax = -vdotx / r
-                rho_ij = 0.5 * (rhoi + rho[j])
-                mu = vdotx / (r2 + eta2)
-                coef = laminar * mu / rho_ij - mass * (pi + pr2[j])
+                if -vdotx * inv_r > vmax:
+                    vmax = -vdotx * inv_r
+                mu_rho = vdotx / ((r2 + eta2) * 0.5 * (rhoi + rho[j]))  # mu_ij / rho_ij
+                coef = laminar * mu_rho - mass * (pi + pr2[j])
                 if vdotx < 0.0:
-                    coef += artificial * mu / rho_ij
+                    coef += artificial * mu_rho
                 f = coef * gw
                 ax += f * dx
                 ay += f * dy
