@@ -1,11 +1,14 @@
 """The ``vfxbleed`` command: a thin click front end over the vfxbleed library.
 
 Exit codes: 0 success, 2 bad input or usage (the message names what is wrong),
-1 internal error, 130 interrupted (finished frames kept in the partial cache).
+1 internal error, 3 the simulation became unstable (``bake``; frames before it kept in
+the partial cache), 130 interrupted by Ctrl-C and 143 by SIGTERM (finished frames kept in
+the partial cache; ``bake --resume`` continues).
 """
 from __future__ import annotations
 
 import os
+import shlex
 import sys
 import traceback
 
@@ -125,10 +128,17 @@ def main():
               help="Write preview stills (preview.NNNN.png) to this folder while baking.")
 @click.option("--preview-every", type=click.IntRange(min=1), default=10, show_default=True,
               help="Render a preview every K frames (and the last frame).")
+@click.option("--resume", is_flag=True, help="Continue an interrupted bake from the last finished "
+              "frame of OUT.partial (same preset, seed, mesh and settings); without one, bake from "
+              "frame 1.")
+@click.option("--on-instability", type=click.Choice(["stop", "drop"]), default="stop",
+              show_default=True, help="When the simulation blows up (non-finite values, particles "
+              "far outside the scene, density over 3x rest): stop (exit 3, finished frames kept) "
+              "or drop the unstable particles with a warning.")
 def bake(preset, mesh_path, scale, at, ray, frames, fps, seed, out, overrides, quiet, clip, animate,
-         mesh_fps, vdb_dir, usd_path, voxel_size, preview_dir, preview_every):
+         mesh_fps, vdb_dir, usd_path, voxel_size, preview_dir, preview_every, resume, on_instability):
     """Bake PRESET (a name from presets/ or a TOML file) into an HDF5 cache."""
-    from vfxbleed.bake import BakeInterrupted, bake as run_bake
+    from vfxbleed.bake import BakeInterrupted, BakeUnstable, bake as run_bake
     from vfxbleed.io.hdf5 import HDF5Writer
     from vfxbleed.presets import load_preset
     from vfxbleed.scene import Placement, load_character
@@ -160,10 +170,19 @@ def bake(preset, mesh_path, scale, at, ray, frames, fps, seed, out, overrides, q
     show = None if quiet else _Progress(params.solver.frames)
     try:
         result = run_bake(params, character, writers, placement=placement, seed=seed,
-                          preset_name=preset, progress=show)
+                          preset_name=preset, progress=show, resume=resume,
+                          on_instability=on_instability,
+                          warn=lambda m: click.echo(f"\nvfxbleed: warning: {m}", err=True))
     except BakeInterrupted as exc:
         click.echo(f"\nvfxbleed: {exc}", err=True)
-        sys.exit(130)
+        if exc.partial:
+            again = [a for a in sys.argv[1:] if a != "--resume"]
+            click.echo(f"vfxbleed: resume with: vfxbleed {' '.join(map(shlex.quote, again))} --resume",
+                       err=True)
+        sys.exit(143 if exc.signal_name == "SIGTERM" else 130)
+    except BakeUnstable as exc:
+        click.echo(f"\nvfxbleed: error: {exc}", err=True)
+        sys.exit(BakeUnstable.exit_code)
     finally:
         if show is not None:
             show.close()
@@ -302,6 +321,8 @@ def _mesh_info(path: str) -> None:
     lo, hi = m.bounds
     click.echo(f"{path}: {len(m.vertices)} vertices, {len(m.faces)} triangles, "
                f"{'closed' if m.is_watertight else 'open'}")
+    if m.metadata.get("flipped_normals"):
+        click.echo("normals: the file's faces are wound inside out; vfxbleed flips them on load")
     click.echo("bounds (file units): min (" + ", ".join(f"{x:.4g}" for x in lo) + ")  max ("
                + ", ".join(f"{x:.4g}" for x in hi) + ")")
     groups = m.metadata.get("face_groups", {})
@@ -315,6 +336,15 @@ def _mesh_info(path: str) -> None:
         for c in clips:
             name = c["name"] or "(unnamed)"
             click.echo(f"  {c['index']}: {name}  {c['duration']:.3f} s")
+
+
+from cli.wedge import wedge  # noqa: E402  (a command of its own module; imports only click)
+
+main.add_command(wedge)
+
+from cli.bench import bench  # noqa: E402
+
+main.add_command(bench)
 
 
 if __name__ == "__main__":

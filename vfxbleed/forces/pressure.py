@@ -47,5 +47,5 @@ def pressure_acceleration(P, rho, p, live, nbr, cnt, mass, H, kind, acc):
     kernel :func:`vfxbleed.forces.momentum.momentum` with no viscosity)."""
     from .momentum import momentum
 
-    momentum(P, np.zeros_like(P), rho, p / (rho * rho), live, nbr, cnt, mass, H, kind, 0.0,
-             0.0, 0.0, acc)
+    pr2 = np.divide(p, rho * rho, out=np.zeros(len(p)), where=rho > 0.0)  # dead slots: 0
+    momentum(P, np.zeros_like(P), rho, pr2, live, nbr, cnt, mass, H, kind, 0.0, 0.0, 0.0, acc)

@@ -6,6 +6,7 @@ Offscreen rendering with pyvista/VTK (OSMesa back end, no display or GPU needed)
   wound by itself (``wound_camera``), and returns that camera.
 - ``project``: world points to PNG pixel coordinates through a returned ``Camera``.
 - ``contact_sheet``: a grid of frames of an HDF5 cache, one camera for all tiles.
+- ``caches_sheet``: a grid of one frame each of several caches, each tile labelled (wedges).
 - ``preview_from_cache``: one frame of an HDF5 cache as a still.
 - ``PreviewWriter``: a ``vfxbleed.io.base.Writer`` that writes ``preview.NNNN.png`` every K frames.
 
@@ -390,18 +391,20 @@ def write_png(path: str | os.PathLike, image: np.ndarray) -> Path:
     data.SetDimensions(width, height, 1)
     scalars = numpy_to_vtk(np.flipud(image).reshape(-1, channels), deep=True)  # VTK rows go bottom-up
     data.GetPointData().SetScalars(scalars)
-    writer = vtkPNGWriter()
-    writer.SetFileName(str(partial))
-    writer.SetInputData(data)
-    writer.Write()
-    if writer.GetErrorCode() or not partial.is_file():
-        partial.unlink(missing_ok=True)
-        raise CacheError(f"{path}: cannot write PNG (VTK error code {writer.GetErrorCode()})")
     try:
-        os.replace(partial, path)
-    except OSError as exc:
+        writer = vtkPNGWriter()
+        writer.SetFileName(str(partial))
+        writer.SetInputData(data)
+        writer.Write()
+        if writer.GetErrorCode() or not partial.is_file():
+            raise CacheError(f"{path}: cannot write PNG (VTK error code {writer.GetErrorCode()})")
+        try:
+            os.replace(partial, path)
+        except OSError as exc:
+            raise CacheError(f"{path}: cannot replace with {partial} ({exc.strerror or exc})") from exc
+    except BaseException:  # an error or Ctrl-C mid-write: neither half a PNG nor its .partial stays
         partial.unlink(missing_ok=True)
-        raise CacheError(f"{path}: cannot replace with {partial} ({exc.strerror or exc})") from exc
+        raise
     return path
 
 
@@ -614,6 +617,58 @@ def contact_sheet(
         for index, (frame, mesh_points, P) in enumerate(scenes):
             row, column = divmod(index, columns)
             image = stage.render(mesh_points, faces, P, radius, camera, label=f"frame {frame}")
+            sheet[row * tile[1]:(row + 1) * tile[1], column * tile[0]:(column + 1) * tile[0]] = image
+    finally:
+        stage.close()
+    write_png(path, sheet)
+    return camera
+
+
+def caches_sheet(
+    tiles,
+    path: str | os.PathLike,
+    columns: int = 4,
+    tile: tuple[int, int] = (480, 270),
+) -> Camera:
+    """A grid of one frame each of several HDF5 caches in one PNG, each tile with its own label
+    (the contact sheet of a wedge: one tile per variation of a bake).
+
+    tiles : (cache_path, frame, label) per tile, drawn left to right, top to bottom; a
+        cache_path of None leaves the tile empty but labelled (a bake that failed)
+    columns, tile : as in ``contact_sheet``
+    Every tile uses one camera (returned), framing the blood of all the tiles together from the
+    first cache's collider at its frame, so the variations compare directly.
+    """
+    from vfxbleed.io.hdf5 import open_cache
+
+    tiles = list(tiles)
+    if not tiles:
+        raise ValueError("caches_sheet needs at least one tile")
+    if columns < 1:
+        raise ValueError(f"columns must be at least 1, got {columns}")
+    tile = (int(tile[0]), int(tile[1]))
+    scenes = []  # (mesh points, faces, P, radius, label)
+    for cache_path, frame, label in tiles:
+        if cache_path is None:
+            scenes.append((None, None, np.zeros((0, 3)), 0.0, label))
+            continue
+        with open_cache(cache_path) as cache:
+            scenes.append((cache.mesh_at(frame), cache.mesh_faces,
+                           np.asarray(cache.read_frame(frame).P, dtype=np.float64),
+                           float(cache.attrs["particle_radius"]), label))
+    filled = [s for s, (cache_path, _, _) in zip(scenes, tiles) if cache_path is not None] or scenes
+    union = np.concatenate([s[2] for s in scenes])
+    camera = wound_camera(filled[0][0], filled[0][1], union, filled[0][3], tile)
+
+    across = min(columns, len(scenes))
+    down = -(-len(scenes) // columns)
+    sheet = np.empty((down * tile[1], across * tile[0], 3), dtype=np.uint8)
+    sheet[:] = np.round(np.asarray(BACKGROUND_BOTTOM) * 255).astype(np.uint8)
+    stage = _Stage(tile)
+    try:
+        for index, (mesh_points, faces, P, radius, label) in enumerate(scenes):
+            row, column = divmod(index, columns)
+            image = stage.render(mesh_points, faces, P, radius, camera, label=label)
             sheet[row * tile[1]:(row + 1) * tile[1], column * tile[0]:(column + 1) * tile[0]] = image
     finally:
         stage.close()

@@ -179,6 +179,11 @@ class USDWriter:
             saved = layer.Save()
         except Tf.ErrorException as exc:
             saved, why = False, _tf_message(exc)
+        except BaseException:  # Ctrl-C or a bug mid-save: drop the half-saved partial file
+            del stage, layer
+            self._release()
+            self._remove_partial()
+            raise
         else:
             why = "Save() returned False"
         del stage, layer

@@ -1,0 +1,330 @@
+"""Interrupted bakes resume from the checkpoint in their partial cache, and the result is the
+uninterrupted bake bit for bit; bakes are identical across processes and numba thread counts."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from cli.main import main
+from vfxbleed import checkpoint
+from vfxbleed.bake import BakeInterrupted, bake
+from vfxbleed.io.hdf5 import HDF5Writer, open_cache, partial_path_for
+from vfxbleed.presets import load_preset
+from vfxbleed.scene import load_character
+
+ROOT = Path(__file__).resolve().parents[1]
+VFXBLEED = [sys.executable, "-c", "from cli.main import main; main()"]
+# kernels run serially below numba_config.PARALLEL_MIN live particles (and always with one
+# thread); with the threshold at 1 these small bakes take the parallel kernels on 2 threads
+VFXBLEED_PARALLEL = [sys.executable, "-c", "import vfxbleed.numba_config as c; "
+                     "assert hasattr(c, 'PARALLEL_MIN'); c.PARALLEL_MIN = 1; "
+                     "from cli.main import main; main()"]
+
+
+def contents(path: Path) -> tuple[dict, dict]:
+    """({dataset path: array}, {object path: {attribute: value}}) of every object in the file."""
+    datasets, attrs = {}, {}
+    with h5py.File(path, "r") as f:
+        attrs["/"] = dict(f.attrs)
+
+        def visit(name, obj):
+            attrs[name] = dict(obj.attrs)
+            if isinstance(obj, h5py.Dataset):
+                datasets[name] = obj[()]
+
+        f.visititems(visit)
+    return datasets, attrs
+
+
+def assert_same_cache(a: Path, b: Path, frames: int) -> None:
+    """Every dataset and attribute equal, bit for bit and dtype for dtype."""
+    da, aa = contents(a)
+    db, ab = contents(b)
+    assert sorted(da) == sorted(db)
+    assert sum(1 for k in da if k.startswith("frames/") and k.endswith("/P")) == frames
+    for name in da:
+        assert da[name].dtype == db[name].dtype, name
+        assert da[name].shape == db[name].shape, name
+        assert da[name].tobytes() == db[name].tobytes(), f"{name} differs"
+    assert aa.keys() == ab.keys()
+    for obj in aa:
+        assert aa[obj].keys() == ab[obj].keys(), obj
+        for key in aa[obj]:
+            assert np.array_equal(aa[obj][key], ab[obj][key]), (obj, key)
+    assert "checkpoint" not in aa and "checkpoint_next" not in aa  # a finished cache has none
+    assert aa["/"]["complete"]
+
+
+def stop_after(k: int):
+    def progress(p):
+        if p.frame == k:
+            raise KeyboardInterrupt
+    return progress
+
+
+CASES = {
+    # steady schedule with jittered phases, static character
+    "cut": ("cut", []),
+    # moving collider: contact records, emitter trajectory, animated collider time
+    "cut-arm_swing": ("cut", ['animation.builtin="arm_swing"', "spawn.motion_velocity=\"xu2013\""]),
+    # pulse schedule: birth times drawn later from the set-up generator; disk offsets
+    "puncture": ("puncture", []),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_interrupted_then_resumed_bake_equals_uninterrupted(tmp_path, case):
+    preset, overrides = CASES[case]
+    params = load_preset(preset, ["solver.frames=6", *overrides])
+    character = load_character(None, 1.0, params.animation)
+    run = dict(preset_name=preset, seed=4)
+    full = tmp_path / "full.h5"
+    bake(params, character, [HDF5Writer(full)], **run)
+
+    target = tmp_path / "resumed.h5"
+    with pytest.raises(BakeInterrupted) as stopped:
+        bake(params, character, [HDF5Writer(target)], progress=stop_after(2), **run)
+    partial = partial_path_for(target)
+    assert stopped.value.partial == str(partial) and stopped.value.frames_done == 2
+    assert not target.exists()
+    with h5py.File(partial, "r") as f:
+        assert sorted(f["frames"]) == ["0001", "0002"]
+        assert f["checkpoint"].attrs["frame"] == 2
+        assert not f.attrs["complete"]
+        assert "simulation/state/P" in f["checkpoint"] and "simulation/neighbours" in f["checkpoint"]
+        values = json.loads(f["checkpoint/simulation"].attrs["values"])
+        assert values["rng"]["rng"]["bit_generator"] == "PCG64"  # the state as JSON text
+        assert values["scalars"]["frame"] == 2 and values["scalars"]["t"] == 2 / 24
+
+    frames_seen = []
+    result = bake(params, character, [HDF5Writer(target)], resume=True,
+                  progress=lambda p: frames_seen.append(p.frame), **run)
+    assert frames_seen == [3, 4, 5, 6] and result.resumed_from == 2
+    assert not partial.exists()
+    assert_same_cache(full, target, 6)
+
+
+def test_resume_twice_and_after_a_frame_without_checkpoint(tmp_path, monkeypatch):
+    """Stopped twice; the second time frame 3 reached the file but its checkpoint did not
+    (a SIGKILL between the two): the resume drops frame 3 and simulates it again."""
+    params = load_preset("cut", ["solver.frames=5"])
+    character = load_character(None)
+    full = tmp_path / "full.h5"
+    bake(params, character, [HDF5Writer(full)])
+    target = tmp_path / "r.h5"
+    with pytest.raises(BakeInterrupted):
+        bake(params, character, [HDF5Writer(target)], progress=stop_after(1))
+    real_save = checkpoint.save
+
+    def save_but_frame_3(sim, file, ident):
+        if sim.frame == 3:
+            raise KeyboardInterrupt  # frame 3 is in the file, its checkpoint is not
+        real_save(sim, file, ident)
+
+    monkeypatch.setattr(checkpoint, "save", save_but_frame_3)
+    with pytest.raises(BakeInterrupted):
+        bake(params, character, [HDF5Writer(target)], resume=True)
+    monkeypatch.setattr(checkpoint, "save", real_save)
+    with h5py.File(partial_path_for(target), "r") as f:
+        assert sorted(f["frames"]) == ["0001", "0002", "0003"]
+        assert f["checkpoint"].attrs["frame"] == 2
+    bake(params, character, [HDF5Writer(target)], resume=True)
+    assert_same_cache(full, target, 5)
+
+
+def test_resumed_bake_gives_the_vdb_and_usd_files_every_frame(tmp_path):
+    """The frames of the partial cache are fed again to the other writers: the USD stage (kept
+    in memory, lost on interruption) and the VDB sequence equal an uninterrupted bake's."""
+    vdb = pytest.importorskip("pyopenvdb")
+    from pxr import Usd
+
+    from vfxbleed.io.usd import USDWriter
+    from vfxbleed.io.vdb import VDBWriter
+
+    params = load_preset("cut", ["solver.frames=4"])
+    character = load_character(None)
+
+    def writers(name):
+        return [HDF5Writer(tmp_path / f"{name}.h5"), VDBWriter(tmp_path / f"{name}_vdb"),
+                USDWriter(tmp_path / f"{name}.usdc")]
+
+    bake(params, character, writers("full"))
+    with pytest.raises(BakeInterrupted):
+        bake(params, character, writers("res"), progress=stop_after(2))
+    assert not (tmp_path / "res.usdc").exists()
+    bake(params, character, writers("res"), resume=True)
+    assert_same_cache(tmp_path / "full.h5", tmp_path / "res.h5", 4)
+    stages = [Usd.Stage.Open(str(tmp_path / f"{n}.usdc")) for n in ("full", "res")]
+    points = [s.GetPrimAtPath("/vfxbleed/blood").GetAttribute("points") for s in stages]
+    assert points[0].GetTimeSamples() == points[1].GetTimeSamples() == [1.0, 2.0, 3.0, 4.0]
+    for t in (1, 2, 3, 4):
+        assert np.array_equal(np.array(points[0].Get(t)), np.array(points[1].Get(t)))
+    for f in (1, 2, 3, 4):
+        a = vdb.readAll(str(tmp_path / "full_vdb" / f"blood.{f:04d}.vdb"))[0]
+        b = vdb.readAll(str(tmp_path / "res_vdb" / f"blood.{f:04d}.vdb"))[0]
+        for ga, gb in zip(a, b):
+            assert ga.name == gb.name and ga.activeVoxelCount() == gb.activeVoxelCount()
+            lo, hi = ga.evalActiveVoxelBoundingBox()
+            shape = tuple(np.array(hi) - np.array(lo) + 1)
+            if ga.valueTypeName == "vec3s":
+                shape = (*shape, 3)
+            xa, xb = np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+            ga.copyToArray(xa, ijk=lo)
+            gb.copyToArray(xb, ijk=lo)
+            assert np.array_equal(xa, xb), (f, ga.name)
+
+
+def test_resume_without_a_partial_cache_bakes_from_the_start(tmp_path):
+    params = load_preset("cut", ["solver.frames=2"])
+    messages = []
+    result = bake(params, load_character(None), [HDF5Writer(tmp_path / "a.h5")], resume=True,
+                  warn=messages.append)
+    assert result.resumed_from == 0 and (tmp_path / "a.h5").exists()
+    assert any("no partial cache to resume" in m for m in messages)
+
+
+# -- refusing a partial cache of another bake (CLI: exit 2) --------------------------------
+
+@pytest.fixture(scope="module")
+def partial_of_seed_3(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("refuse") / "cut.h5"
+    params = load_preset("cut", ["solver.frames=4"])
+    with pytest.raises(BakeInterrupted):
+        bake(params, load_character(None), [HDF5Writer(out)], seed=3, preset_name="cut",
+             progress=stop_after(2))
+    return out
+
+
+@pytest.mark.parametrize("change, named", [
+    (["--seed", "4"], "seed: 3 in the partial cache, 4 now"),
+    (["--seed", "3", "--set", "wound.lifetime=3.0"], "lifetime"),
+    (["--seed", "3", "--frames", "5"], "number of frames"),
+    (["--seed", "3", "--at", "0.3,1.2,0.1"], "wound placement"),
+    (["--seed", "3", "--on-instability", "drop"], "--on-instability"),
+    (["--seed", "3", "--animate", "arm_swing"], "animation"),
+])
+def test_resume_refuses_a_partial_cache_of_another_bake(partial_of_seed_3, change, named):
+    out = partial_of_seed_3
+    partial = partial_path_for(out)
+    before = partial.read_bytes()
+    args = ["bake", "cut", "--quiet", "--out", str(out), "--resume"]
+    if "--frames" not in change:
+        args += ["--frames", "4"]
+    result = CliRunner().invoke(main, args + change)
+    assert result.exit_code == 2, result.output
+    assert "cannot resume: it belongs to a different bake" in result.output
+    assert named in result.output and str(partial) in result.output
+    assert partial.read_bytes() == before  # the partial cache is left as it was
+    assert not out.exists()
+
+
+def test_resume_refuses_a_partial_cache_without_checkpoint(tmp_path):
+    out = tmp_path / "old.h5"
+    with h5py.File(partial_path_for(out), "w") as f:  # an older vfxbleed's partial cache
+        f.attrs["format"] = "vfxbleed.particles"
+        f.create_group("frames/0001")
+    result = CliRunner().invoke(main, ["bake", "cut", "--frames", "3", "--quiet", "--out", str(out),
+                                       "--resume"])
+    assert result.exit_code == 2, result.output
+    assert "no solver checkpoint to resume from" in result.output
+
+
+# -- real processes: SIGKILL and SIGTERM, and numba thread counts ----------------------------
+
+BAKE = ["bake", "cut", "--frames", "8", "--seed", "5", "--animate", "arm_swing"]
+
+
+def run_bake(out: Path, threads: int, bake=BAKE, command=VFXBLEED) -> None:
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+    done = subprocess.run([*command, *bake, "--quiet", "--out", str(out)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+
+
+@pytest.fixture(scope="module")
+def references(tmp_path_factory) -> dict[int, Path]:
+    """The uninterrupted bake in fresh processes with 1 and 2 numba threads."""
+    folder = tmp_path_factory.mktemp("reference")
+    out = {}
+    for threads in (1, 2):
+        out[threads] = folder / f"threads{threads}.h5"
+        run_bake(out[threads], threads)
+    return out
+
+
+@pytest.mark.slow
+def test_bakes_are_identical_across_processes_and_thread_counts(references, tmp_path):
+    assert_same_cache(references[1], references[2], 8)
+    # the parallel kernels on 2 threads give the serial kernels' bits
+    parallel = tmp_path / "parallel.h5"
+    run_bake(parallel, 2, command=VFXBLEED_PARALLEL)
+    assert_same_cache(references[1], parallel, 8)
+    # and the in-process bake (this process's default thread count) is the same too
+    here = tmp_path / "here.h5"
+    result = CliRunner().invoke(main, [*BAKE, "--quiet", "--out", str(here)])
+    assert result.exit_code == 0, result.output
+    assert_same_cache(references[2], here, 8)
+
+
+@pytest.mark.slow
+def test_other_force_methods_are_identical_across_thread_counts(tmp_path):
+    """Surface tension (akinci2013), adhesion neighbour scaling and the Wendland kernel: every
+    parallel kernel gathers per particle, so the thread count cannot change a bit."""
+    alt = ["bake", "puncture", "--frames", "6", "--seed", "2",
+           "--set", 'surface_tension.method="akinci2013"', "--set", "adhesion.neighbour_scaling=true",
+           "--set", 'solver.kernel="wendland_c2"']
+    for threads in (1, 2):
+        run_bake(tmp_path / f"t{threads}.h5", threads, bake=alt, command=VFXBLEED_PARALLEL)
+    assert_same_cache(tmp_path / "t1.h5", tmp_path / "t2.h5", 6)
+
+
+def frames_written(partial: Path) -> int:
+    """Poll a partial cache another process is writing (no lock); 0 while unreadable."""
+    try:
+        with h5py.File(partial, "r", locking=False) as f:
+            return int(f.attrs.get("frames_written", 0))
+    except (OSError, KeyError):
+        return 0
+
+
+@pytest.mark.parametrize("sig, after", [(signal.SIGKILL, 2), (signal.SIGTERM, 3)],
+                         ids=["SIGKILL", "SIGTERM"])
+def test_killed_process_resumes_to_the_uninterrupted_bake(references, tmp_path, sig, after):
+    out = tmp_path / "killed.h5"
+    partial = partial_path_for(out)
+    proc = subprocess.Popen([*VFXBLEED, *BAKE, "--quiet", "--out", str(out)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while frames_written(partial) < after:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the bake wrote no frames"
+        time.sleep(0.02)
+    proc.send_signal(sig)  # SIGKILL lands just after frame `after` was written: in its checkpoint
+    _, stderr = proc.communicate(timeout=60)
+    assert not out.exists()
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 143, stderr
+        assert "bake interrupted by SIGTERM" in stderr and str(partial) in stderr
+        assert "resume with: vfxbleed" in stderr and stderr.rstrip().endswith("--resume")
+    else:
+        assert proc.returncode == -signal.SIGKILL
+    with open_cache(partial) as cache:  # every finished frame is readable
+        kept = cache.frames
+        assert len(kept) >= after and kept == list(range(1, len(kept) + 1))
+        for frame in kept:
+            assert np.isfinite(cache.read_frame(frame).P).all()
+        assert not cache.attrs["complete"]
+    result = CliRunner().invoke(main, [*BAKE, "--quiet", "--out", str(out), "--resume"])
+    assert result.exit_code == 0, result.output
+    assert not partial.exists()
+    assert_same_cache(references[2], out, 8)
