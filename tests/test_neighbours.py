@@ -19,11 +19,13 @@ def _check(nb, P, alive, H):
         assert want <= set(row.tolist()), f"slot {i} misses {sorted(want - set(row.tolist()))}"
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_rows_hold_every_pair_within_the_support(seed):
+@pytest.mark.parametrize("seed,box", [(0, 0.45), (1, 0.45), (2, 1.5), (3, 1.5)])
+def test_rows_hold_every_pair_within_the_support(seed, box):
+    """Bulk fluid (box 0.45: about 27 neighbours each) and scattered drops (1.5: about 1)
+    take the two grid layouts of the row refresh."""
     rng = np.random.default_rng(seed)
     n, H = 400, 0.1
-    P = rng.uniform(0.0, 0.6, (n, 3))
+    P = rng.uniform(0.0, box, (n, 3))
     alive = rng.random(n) < 0.7
     nb = NeighbourList(H, 0.2 * H)
     nb.update(P, np.flatnonzero(alive), force=True)
@@ -36,7 +38,7 @@ def test_rows_hold_every_pair_within_the_support(seed):
         alive[died] = False
         dead = np.flatnonzero(~alive)
         born = dead[rng.random(len(dead)) < 0.1]
-        P[born] = rng.uniform(0.0, 0.6, (len(born), 3))
+        P[born] = rng.uniform(0.0, box, (len(born), 3))
         alive[born] = True
         rebuilt += nb.update(P, np.flatnonzero(alive), born=born, died=died)
         _check(nb, P, alive, H)

@@ -135,14 +135,17 @@ def _cell_of(x, lo, R):
 
 
 @jit
-def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
+def _insert(P, born, is_born, live, R, nbr, cnt, P_ref, dense):
     """Rows of the slots ``born`` from the live particles within R (m), found through a
     hashed grid (:func:`grid_build`, its points copied in bucket order so that a cell's
     particles are read from consecutive memory); each is appended to its older
     neighbours' rows (pairs of two fresh slots are written from both sides by their own
-    scans). Returns False if a row would overflow (the caller rebuilds)."""
+    scans). ``dense``: cells R wide, 27 scanned (fewest candidates, for bulk fluid); else
+    cells 2R wide, 8 scanned (fewest cell visits, for drops and thin films). Returns
+    False if a row would overflow (the caller rebuilds)."""
     cap = nbr.shape[1]
-    C = 2.0 * R  # cells twice the radius: a sphere touches 2 per axis, 8 in all
+    C = R if dense else 2.0 * R
+    reach = 3 if dense else 2
     lo, dims, cells, start, order = grid_build(P, live, C)
     mask = len(start) - 2
     k = len(live)
@@ -156,20 +159,24 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref):
             sp[e, d] = P[live[b], d]
             sc[e, d] = cells[b, d]
     R2 = R * R
+    first = np.empty(3, dtype=np.int64)
+    step = np.empty(3, dtype=np.int64)
     for a in range(len(born)):
         i = born[a]
         xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
-        fx = (xi - lo[0]) / C
-        fy = (yi - lo[1]) / C
-        fz = (zi - lo[2]) / C
-        cx, cy, cz = int(math.floor(fx)), int(math.floor(fy)), int(math.floor(fz))
-        sx = 1 if fx - cx >= 0.5 else -1
-        sy = 1 if fy - cy >= 0.5 else -1
-        sz = 1 if fz - cz >= 0.5 else -1
-        for ox in range(2):
-            for oy in range(2):
-                for oz in range(2):
-                    nx, ny, nz = cx + ox * sx, cy + oy * sy, cz + oz * sz
+        for d in range(3):
+            f = (P[i, d] - lo[d]) / C
+            c = int(math.floor(f))
+            if dense:  # cells R wide: the 27 around
+                first[d], step[d] = c - 1, 1
+            else:  # cells 2R wide: the 2 per axis a sphere of radius R can touch
+                first[d], step[d] = c, (1 if f - c >= 0.5 else -1)
+        for ox in range(reach):
+            for oy in range(reach):
+                for oz in range(reach):
+                    nx = first[0] + ox * step[0]
+                    ny = first[1] + oy * step[1]
+                    nz = first[2] + oz * step[2]
                     t = _cell_key(nx, ny, nz, dims, mask)
                     for e in range(start[t], start[t + 1]):
                         if sc[e, 0] != nx or sc[e, 1] != ny or sc[e, 2] != nz:
@@ -314,7 +321,10 @@ class NeighbourList:
         mark = np.zeros(len(P), dtype=np.bool_)
         mark[slots] = True
         _strike(slots, self.nbr, self.cnt)
-        if not _insert(P, slots, mark, live, self.radius, self.nbr, self.cnt, self.P_ref):
+        # bulk fluid (a dozen or more neighbours each) or drops and films
+        dense = len(live) > 0 and int(self.cnt[live].sum()) > 12 * len(live)
+        if not _insert(P, slots, mark, live, self.radius, self.nbr, self.cnt, self.P_ref,
+                       dense):
             self._build(P, live)
             return False
         return True
