@@ -23,31 +23,28 @@ prange = numba.prange
 
 # Below this many particles a kernel runs on the calling thread: waking the pool costs
 # 10-50 us per launch on an idle machine and milliseconds on a loaded one, more than a
-# second thread saves on a 0.1 ms loop. Every kernel gathers per particle, so both
-# variants give bit-identical results.
+# second thread saves on a loop over a few thousand particles (measured on the report's
+# scenes: 1k-2.5k particles ran 1.7x slower with the pool). Every kernel gathers per
+# particle, so both variants give bit-identical results.
 PARALLEL_MIN = 8192
-_work = [PARALLEL_MIN]
-
-
-def set_work(particles: int) -> None:
-    """Tell the kernels how many particles the coming calls process."""
-    _work[0] = int(particles)
 
 
 def pjit(fn):
-    """A kernel compiled twice, parallel (``prange`` over threads) and serial, each cached;
-    calls take the parallel one when the work set by :func:`set_work` is large enough and
-    more than one thread is allowed."""
+    """A kernel over the particles ``live`` (an argument of that name), compiled twice,
+    parallel (``prange`` over threads) and serial, each cached; a call takes the parallel
+    one when ``live`` holds at least PARALLEL_MIN particles and more than one thread is
+    allowed."""
     parallel = numba.njit(cache=True, parallel=True, fastmath=False)(fn)
     clone = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial",
                                fn.__defaults__, fn.__closure__)
     clone.__qualname__ = fn.__qualname__ + "_serial"  # its own cache file
     clone.__module__ = fn.__module__
     serial = numba.njit(cache=True, fastmath=False)(clone)
+    where = fn.__code__.co_varnames[:fn.__code__.co_argcount].index("live")
 
     @functools.wraps(fn)
     def call(*args):
-        if _work[0] >= PARALLEL_MIN and numba.get_num_threads() > 1:
+        if len(args[where]) >= PARALLEL_MIN and numba.get_num_threads() > 1:
             return parallel(*args)
         return serial(*args)
 

@@ -36,7 +36,7 @@ from .forces.surface_tension import surface_tension_acceleration
 from .io.base import FrameData
 from .kernels import KERNEL_IDS
 from .neighbours import NeighbourList, count_within, make_room
-from .numba_config import jit, pjit, prange, set_work
+from .numba_config import jit, pjit, prange
 from .spawning.disk_offset import disk_offsets
 from .spawning.gushing import gush_velocities
 from .params import BakeParams
@@ -344,7 +344,6 @@ class Simulation:
             bank.update(s.P, live)
             self.ready = True
         live = np.flatnonzero(s.alive)
-        set_work(len(live))
         boundary_terms(live, bank.distance, bank.normal, bank.hit, self.halfspace.d,
                        self.halfspace.phi, self.halfspace.dphi, p.fluid.rest_density,
                        self.rho_b, self.grad_b)
