@@ -443,3 +443,18 @@ def test_steady_jitter_shifts_emitters_but_keeps_their_interval():
     assert np.array_equal(again.next_birth, sched.next_birth)
     plain = make_schedule(SpawnParams(jitter=0.0), emitters, ppe, lifetime, np.random.default_rng(3))
     assert np.all(plain.next_birth.reshape(emitters, ppe)[:, 0] == 0.0)
+
+
+def test_tangent_frame_is_orthonormal_for_every_normal_direction():
+    """Including normals along +-X, where the helper axis switches to Y."""
+    rng = np.random.default_rng(11)
+    n = rng.normal(size=(500, 3))
+    n = np.vstack([n, [[1, 0, 0], [-1, 0, 0], [0.95, 0.1, 0.0], [0, 1, 0], [0, 0, -1]]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    t1, t2 = tangent_frame(n)
+    for a, b in ((t1, t1), (t2, t2)):
+        np.testing.assert_allclose(np.einsum("ij,ij->i", a, b), 1.0, atol=1e-12)
+    for a, b in ((n, t1), (n, t2), (t1, t2)):
+        np.testing.assert_allclose(np.einsum("ij,ij->i", a, b), 0.0, atol=1e-12)
+    # right-handed: t1 x t2 = n
+    np.testing.assert_allclose(np.cross(t1, t2), n, atol=1e-12)
