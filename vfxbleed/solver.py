@@ -150,6 +150,11 @@ class QueryBank:
             q.distance[slots] = np.inf
             if len(near) == 0:
                 continue
+            if hasattr(col, "query_raw"):  # a mesh: warp's answer scattered in one loop
+                raw = col.query_raw(P[near], self.far)
+                scatter_query(near, *raw, self.reach, self.far, self.bound[c], q.closest,
+                              q.normal, q.distance, q.velocity, q.hit, q.face)
+                continue
             sub = col.query(P[near], self.far)
             d = np.abs(sub.distance)
             within = sub.hit & (d <= self.reach)
@@ -190,6 +195,30 @@ def plane_query(P, slots, point, normal, reach, closest, normal_out, distance, v
         else:
             hit[i] = False
             distance[i] = np.inf
+
+
+@jit
+def scatter_query(near, closest, normal, distance, velocity, face, hit, reach, far, bound,
+                  q_closest, q_normal, q_distance, q_velocity, q_hit, q_face):
+    """A mesh's raw answer for the slots ``near`` into the bank (as QueryBank.update does
+    for other colliders): hits beyond ``reach`` count as misses; bound = |d|, or ``far``
+    (the query's range) where nothing was found."""
+    for a in range(len(near)):
+        i = near[a]
+        for k in range(3):
+            q_closest[i, k] = closest[a, k]
+            q_normal[i, k] = normal[a, k]
+            q_velocity[i, k] = velocity[a, k]
+        q_face[i] = face[a]
+        d = float(distance[a])
+        if hit[a]:
+            bound[i] = abs(d)
+            q_hit[i] = abs(d) <= reach
+            q_distance[i] = d if abs(d) <= reach else np.inf
+        else:
+            bound[i] = far
+            q_hit[i] = False
+            q_distance[i] = np.inf
 
 
 @pjit

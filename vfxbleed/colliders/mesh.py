@@ -312,9 +312,25 @@ class MeshCollider:
 
     def _query(self, points, max_distance):
         P = _as_points(points, f"{self.name}: query points")
-        n = len(P)
-        if n == 0:
+        if len(P) == 0:
             return SurfaceQuery.empty(0), np.zeros(0, dtype=np.int64)
+        closest, normal, distance, velocity, face, hit = self.query_raw(P, max_distance)
+        h = hit.astype(bool)
+        out = SurfaceQuery(
+            closest=closest.astype(np.float64),
+            normal=normal.astype(np.float64),
+            distance=np.where(h, distance.astype(np.float64), np.inf),
+            velocity=velocity.astype(np.float64),
+            hit=h,
+        )
+        return out, face.astype(np.int64)
+
+    def query_raw(self, P: np.ndarray, max_distance: float) -> tuple[np.ndarray, ...]:
+        """The warp answer for points P (n, 3) float64 m, unconverted: views (valid until
+        the next query) of closest, normal, velocity (n, 3) float32, distance (n,) float32,
+        face (n,) int and hit (n,) int32; where hit is 0 the others are zeros (and closest
+        the point itself). For the solver, which scatters them into its query bank."""
+        n = len(P)
         md = float(min(max(float(max_distance), 0.0), _UNBOUNDED))
         buf = self._buffers(n)
         buf["points"].numpy()[:n] = P
@@ -330,16 +346,7 @@ class MeshCollider:
             outputs=[buf[k] for k in names],
             device="cpu",
         )
-        closest, normal, distance, velocity, face, hit = (buf[k].numpy()[:n] for k in names)
-        h = hit.astype(bool)
-        out = SurfaceQuery(
-            closest=closest.astype(np.float64),
-            normal=normal.astype(np.float64),
-            distance=np.where(h, distance.astype(np.float64), np.inf),
-            velocity=velocity.astype(np.float64),
-            hit=h,
-        )
-        return out, face.astype(np.int64)
+        return tuple(buf[k].numpy()[:n] for k in names)
 
     def _buffers(self, n: int) -> dict:
         """Warp arrays for queries of up to n points, kept between calls (allocating
