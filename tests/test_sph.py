@@ -59,7 +59,7 @@ def test_pairwise_forces_conserve_momentum():
     H, m = 0.02, 1e-3
     P, v, nb = _random_cloud(H=H)
     rho = np.zeros(len(P))
-    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho)
+    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho, nb.within)
     p = tait_pressure(rho * 3.0, 1000.0, 5.0, 7.0) + 10.0
     acc = np.zeros_like(P)
     pressure_acceleration(P, rho, p, nb.live, nb.nbr, nb.cnt, m, H, 0, acc)
@@ -84,7 +84,7 @@ def test_density_of_a_lattice_is_rest_density_inside_and_at_walls():
     hs = HalfSpace.build(H, "cubic_spline", s)
     rho = np.zeros(len(P))
     rho_b = params.fluid.rest_density * hs.fraction(P[:, 1])  # floor at y = 0
-    density(P, nb.live, nb.nbr, nb.cnt, params.particle_mass, H, 0, rho_b, rho)
+    density(P, nb.live, nb.nbr, nb.cnt, params.particle_mass, H, 0, rho_b, rho, nb.within)
     r0 = params.fluid.rest_density
     interior = np.all((P > 3 * s) & (P < 9 * s), axis=1)
     floor = (P[:, 1] < s) & np.all((P[:, [0, 2]] > 3 * s) & (P[:, [0, 2]] < 9 * s), axis=1)
@@ -213,3 +213,26 @@ def test_vectorised_kernels_equal_the_compiled_ones(kernel):
                                rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(dw(r, 0.02, kernel), [kernel_dw(x, 0.02, kind) for x in r],
                                rtol=1e-12, atol=1e-7)
+
+
+def test_density_pass_moves_the_neighbours_within_the_support_to_the_front():
+    """The force passes loop over row[:within] only; that must be exactly the pairs
+    closer than H, whatever the row order was."""
+    H, m = 0.02, 1e-3
+    P, v, nb = _random_cloud(H=H)
+    rho = np.zeros(len(P))
+    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho, nb.within)
+    outside = 0
+    for i in nb.live:
+        row = nb.nbr[i, :nb.cnt[i]]
+        d = np.linalg.norm(P[row] - P[i], axis=1)
+        k = nb.within[i]
+        assert (d[:k] < H).all() and (d[k:] >= H).all()
+        outside += len(row) - k
+    assert outside > 0  # the skin holds pairs beyond H, so the partition was exercised
+    # the same accelerations from the trimmed rows as from the full ones
+    p = tait_pressure(rho * 3.0, 1000.0, 5.0, 7.0) + 10.0
+    full, trimmed = np.zeros_like(P), np.zeros_like(P)
+    pressure_acceleration(P, rho, p, nb.live, nb.nbr, nb.cnt, m, H, 0, full)
+    pressure_acceleration(P, rho, p, nb.live, nb.nbr, nb.within, m, H, 0, trimmed)
+    np.testing.assert_allclose(trimmed, full, rtol=1e-12, atol=1e-12 * np.abs(full).max())

@@ -134,7 +134,7 @@ def test_akinci_normals_point_into_the_fluid_at_the_surface_and_vanish_inside():
     nb = NeighbourList(H, 0.2 * H)
     nb.update(P, np.arange(len(P)), force=True)
     rho = np.zeros(len(P))
-    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho)
+    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho, nb.within)
     n = np.zeros_like(P)
     st.akinci_normals(P, rho, nb.live, nb.nbr, nb.cnt, m, H, 0, n)
     R = np.linalg.norm(P, axis=1)
@@ -153,7 +153,7 @@ def test_akinci_conserves_momentum_and_is_deterministic():
     H, m = 0.02, 1e-3
     P, nb = _random_cloud(H=H)
     rho = np.zeros(len(P))
-    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho)
+    density(P, nb.live, nb.nbr, nb.cnt, m, H, 0, np.zeros(len(P)), rho, nb.within)
     params = SurfaceTensionParams(method="akinci2013", scale=1.0)
     fluid = BakeParams().fluid
     acc = np.zeros_like(P)

@@ -19,35 +19,30 @@ KERNEL_IDS = {"cubic_spline": 0, "wendland_c2": 1}
 
 @jit
 def kernel_w(r: float, H: float, kind: int) -> float:
-    """W(r) for one distance r >= 0 (1/m^3)."""
+    """W(r) for one distance r >= 0 (1/m^3); zero beyond H.
+
+    Free of data-dependent branches (both pieces computed, one selected, u clamped at 0):
+    in splashing fluid whether a candidate neighbour lies inside H is random, and the
+    mispredicted branches doubled the density pass (10k particles: 4.4 against 2.3 ms)."""
     q = r / H
-    if q >= 1.0:
-        return 0.0
+    u = max(1.0 - q, 0.0)
     if kind == 0:
-        k = 8.0 / (math.pi * H * H * H)
-        if q <= 0.5:
-            return k * (6.0 * q * q * q - 6.0 * q * q + 1.0)
-        u = 1.0 - q
-        return k * 2.0 * u * u * u
-    k = 21.0 / (2.0 * math.pi * H * H * H)
-    u = 1.0 - q
-    return k * u * u * u * u * (1.0 + 4.0 * q)
+        near = 6.0 * q * q * q - 6.0 * q * q + 1.0
+        far = 2.0 * u * u * u
+        return 8.0 / (math.pi * H * H * H) * (near if q <= 0.5 else far)
+    return 21.0 / (2.0 * math.pi * H * H * H) * u * u * u * u * (1.0 + 4.0 * q)
 
 
 @jit
 def kernel_dw(r: float, H: float, kind: int) -> float:
-    """dW/dr for one distance r >= 0 (1/m^4); the gradient is dW/dr * (x_ij / r)."""
+    """dW/dr for one distance r >= 0 (1/m^4), zero at r = 0 and beyond H; the gradient is
+    dW/dr * (x_ij / r). Branch-free like :func:`kernel_w`."""
     q = r / H
-    if q >= 1.0 or r <= 0.0:
-        return 0.0
+    u = max(1.0 - q, 0.0)
     if kind == 0:
         k = 48.0 / (math.pi * H * H * H * H)
-        if q <= 0.5:
-            return k * q * (3.0 * q - 2.0)
-        u = 1.0 - q
-        return -k * u * u
+        return k * q * (3.0 * q - 2.0) if q <= 0.5 else -k * u * u
     k = 21.0 / (2.0 * math.pi * H * H * H * H)
-    u = 1.0 - q
     return -20.0 * k * q * u * u * u
 
 

@@ -267,6 +267,8 @@ class NeighbourList:
     support : kernel support radius H (m)
     skin : extra search distance (m)
     nbr (n, cap) int32 (int64 past 2^31 slots), cnt (n,) int32 : the rows, by slot
+    within (n,) int32 : how many of a row's first entries are closer than H (written by
+        the density pass, which moves them to the front)
     """
 
     def __init__(self, support: float, skin: float):
@@ -274,6 +276,7 @@ class NeighbourList:
         self.skin = float(skin)
         self.nbr = np.zeros((0, 1), dtype=np.int32)
         self.cnt = np.zeros(0, dtype=np.int32)
+        self.within = np.zeros(0, dtype=np.int32)  # of each row, the first closer than H
         self.live = np.zeros(0, dtype=np.int64)
         self.P_ref = np.zeros((0, 3))
         self.builds = 0
@@ -346,5 +349,7 @@ class NeighbourList:
         index = np.int32 if n < 2 ** 31 else np.int64  # half the memory traffic
         self.nbr = np.zeros((n, cap), dtype=index)
         self.cnt = np.zeros(n, dtype=np.int32)
+        if len(self.within) != n:
+            self.within = np.zeros(n, dtype=np.int32)
         _fill_rows(pairs, self.live, self.nbr, self.cnt)
 

@@ -40,30 +40,28 @@ def momentum(P, v, rho, pr2, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
         ax = 0.0
         ay = 0.0
         az = 0.0
-        for e in range(cnt[i]):
+        for e in range(cnt[i]):  # branch-free: terms vanish beyond H (see kernels.py)
             j = nbr[i, e]
             dx = xi - P[j, 0]
             dy = yi - P[j, 1]
             dz = zi - P[j, 2]
             r2 = dx * dx + dy * dy + dz * dz
-            if r2 < H2 and r2 > 0.0:
-                r = math.sqrt(r2)
-                inv_r = 1.0 / r
-                gw = kernel_dw(r, H, kind) * inv_r  # grad W_ij = gw x_ij
-                vx = ui - v[j, 0]
-                vy = vi - v[j, 1]
-                vz = wi - v[j, 2]
-                vdotx = vx * dx + vy * dy + vz * dz
-                if -vdotx * inv_r > vmax:
-                    vmax = -vdotx * inv_r
-                mu_rho = vdotx / ((r2 + eta2) * 0.5 * (rhoi + rho[j]))  # mu_ij / rho_ij
-                coef = laminar * mu_rho - mass * (pi + pr2[j])
-                if vdotx < 0.0:
-                    coef += artificial * mu_rho
-                f = coef * gw
-                ax += f * dx
-                ay += f * dy
-                az += f * dz
+            r = math.sqrt(r2)
+            inv_r = 1.0 / max(r, 1e-300)
+            gw = kernel_dw(r, H, kind) * inv_r  # grad W_ij = gw x_ij; 0 at r = 0, r >= H
+            vx = ui - v[j, 0]
+            vy = vi - v[j, 1]
+            vz = wi - v[j, 2]
+            vdotx = vx * dx + vy * dy + vz * dz
+            approach = -vdotx * inv_r if r < H else 0.0
+            vmax = max(vmax, approach)
+            mu_rho = vdotx / ((r2 + eta2) * 0.5 * (rhoi + rho[j]))  # mu_ij / rho_ij
+            coef = laminar * mu_rho - mass * (pi + pr2[j])
+            coef += artificial * mu_rho if vdotx < 0.0 else 0.0
+            f = coef * gw
+            ax += f * dx
+            ay += f * dy
+            az += f * dz
         acc[i, 0] += ax
         acc[i, 1] += ay
         acc[i, 2] += az

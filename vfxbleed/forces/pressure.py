@@ -17,21 +17,30 @@ from ..numba_config import pjit, prange
 
 
 @pjit
-def density(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho):
-    """Write rho[i] for every live i. P (n,3) m; rho_boundary (n,) kg/m^3."""
+def density(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within):
+    """Write rho[i] for every live i. P (n,3) m; rho_boundary (n,) kg/m^3.
+
+    Also moves each row's neighbours closer than H to its front and writes their number
+    to ``within`` (n,): the force passes then loop over those alone, without a test per
+    pair (the swap is unconditional, so no pair costs a mispredicted branch either)."""
     w0 = kernel_w(0.0, H, kind)
+    H2 = H * H
     for a in prange(len(live)):
         i = live[a]
         s = w0
-        for e in range(cnt[i]):
+        xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
+        k = 0
+        for e in range(cnt[i]):  # W is zero beyond H: no test needed for the sum
             j = nbr[i, e]
-            dx = P[i, 0] - P[j, 0]
-            dy = P[i, 1] - P[j, 1]
-            dz = P[i, 2] - P[j, 2]
+            dx = xi - P[j, 0]
+            dy = yi - P[j, 1]
+            dz = zi - P[j, 2]
             r2 = dx * dx + dy * dy + dz * dz
-            if r2 < H * H:
-                r = math.sqrt(r2)
-                s += kernel_w(r, H, kind)
+            s += kernel_w(math.sqrt(r2), H, kind)
+            nbr[i, e] = nbr[i, k]  # Lomuto partition: row[:k] inside H
+            nbr[i, k] = j
+            k += 1 if r2 < H2 else 0
+        within[i] = k
         rho[i] = mass * s + rho_boundary[i]
 
 
