@@ -409,7 +409,7 @@ class Simulation:
                                       self.mass, self.H, self.kind, f.viscosity,
                                       f.artificial_viscosity, f.speed_of_sound, acc)
         surface_tension_acceleration(p.surface_tension, f, s.P, s.density, live, nb.nbr,
-                                     nb.cnt, self.mass, self.H, self.kind, self.radius, acc)
+                                     nb.within, self.mass, self.H, self.kind, self.radius, acc)
         if p.adhesion.method != "none" and len(live):
             self.adhere(live, acc)
         step = np.empty(len(live))
