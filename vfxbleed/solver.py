@@ -78,18 +78,6 @@ def lagrange_derivative(ts: np.ndarray, ps: np.ndarray, t: float) -> np.ndarray:
     return out
 
 FRICTION_STEP = 0.003  # s: the report's fluid step, over which collision.friction applies
-SORT_EVERY = 64   # substeps between spatial sorts of a fluid block's slots
-SORT_MIN = 4096   # slots below which a sort is not worth it (they stay in cache)
-
-
-def morton(cells: np.ndarray) -> np.ndarray:
-    """Z-order keys (n,) int64 of non-negative cell coordinates (n, 3) below 2^21: the
-    bits of x, y and z interleaved, so cells close in space get close keys."""
-    key = np.zeros(len(cells), dtype=np.int64)
-    for bit in range(21):
-        for axis in range(3):
-            key |= ((cells[:, axis] >> bit) & 1) << (3 * bit + axis)
-    return key
 
 
 @dataclass
@@ -184,14 +172,6 @@ class QueryBank:
         for c in range(len(self.colliders)):
             if not self.planes[c]:
                 self.bound[c, live] -= step + skin_speed[c] * dt
-
-    def permute(self, order: np.ndarray) -> None:
-        """Slots reordered: slot k is now the old slot order[k]."""
-        for name in ("closest", "normal", "distance", "velocity", "hit", "face", "bound"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[:, order]))
-        self.views = [SurfaceQuery(self.closest[c], self.normal[c], self.distance[c],
-                                   self.velocity[c], self.hit[c], self.face[c])
-                      for c in range(len(self.colliders))]
 
     def forget(self, slots: np.ndarray) -> None:
         """New particles: query them on the next update."""
@@ -447,36 +427,10 @@ class Simulation:
                 # only a moving skin can sweep over a particle: static bakes skip the record
                 self.remember_contacts(q, old)
         bank.moved(everyone, pushed[everyone], [0.0] * len(bank), dt)  # toward other surfaces
-        if self.sort_due():
-            self.sort_slots()                                       # 6
-        else:
-            nb.update(s.P, everyone, born=born, died=died)
+        nb.update(s.P, everyone, born=born, died=died)              # 6
         self.max_speed = float(np.sqrt(np.max(np.einsum("ij,ij->i", s.v[everyone],
                                                         s.v[everyone])))) if len(everyone) else 0.0
         self.substeps += 1
-
-    def sort_due(self) -> bool:
-        """Blocks of fluid (scenes without emitters, whose slots belong to no emitter)
-        are put back in spatial order every SORT_EVERY substeps once they are large."""
-        return (self.scene.schedule is None and len(self.state) >= SORT_MIN
-                and self.substeps % SORT_EVERY == SORT_EVERY - 1)
-
-    def sort_slots(self) -> None:
-        """Reorder the slots along a Morton (Z-order) curve of cells H wide and rebuild the
-        neighbour rows. As a block of fluid splashes, slots that were neighbours in memory
-        drift apart and every neighbour read misses the cache: at 10k particles the
-        density pass took 3.4 ms after 300 dam-break steps against 1.4 ms at the start.
-        Dead slots go last. Deterministic: the order depends on positions only."""
-        s = self.state
-        cells = np.floor((s.P - s.P[s.alive].min(axis=0)) / self.H).astype(np.int64)
-        key = morton(np.clip(cells, 0, (1 << 21) - 1))
-        key[~s.alive] = np.iinfo(np.int64).max
-        order = np.argsort(key, kind="stable")
-        s.keep(order)
-        for name in ("acc", "rho_b", "grad_b", "pr2"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
-        self.queries.permute(order)
-        self.neighbours.update(s.P, np.flatnonzero(s.alive), force=True)
 
     def adhere(self, live: np.ndarray, acc: np.ndarray) -> None:
         """Adhesion toward the character for live particles near it."""

@@ -27,20 +27,24 @@ def density(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within):
     H2 = H * H
     for a in prange(len(live)):
         i = live[a]
-        s = w0
         xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
         k = 0
-        for e in range(cnt[i]):  # W is zero beyond H: no test needed for the sum
+        for e in range(cnt[i]):  # Lomuto partition: row[:k] closer than H
             j = nbr[i, e]
             dx = xi - P[j, 0]
             dy = yi - P[j, 1]
             dz = zi - P[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            s += kernel_w(math.sqrt(r2), H, kind)
-            nbr[i, e] = nbr[i, k]  # Lomuto partition: row[:k] inside H
+            nbr[i, e] = nbr[i, k]
             nbr[i, k] = j
-            k += 1 if r2 < H2 else 0
+            k += 1 if dx * dx + dy * dy + dz * dz < H2 else 0
         within[i] = k
+        s = w0
+        for e in range(k):  # kernel values for those only
+            j = nbr[i, e]
+            dx = xi - P[j, 0]
+            dy = yi - P[j, 1]
+            dz = zi - P[j, 2]
+            s += kernel_w(math.sqrt(dx * dx + dy * dy + dz * dz), H, kind)
         rho[i] = mass * s + rho_boundary[i]
 
 
