@@ -5,7 +5,6 @@ exit 2 with one message naming the file and what is wrong (never a traceback, ne
 from __future__ import annotations
 
 import resource
-import shutil
 import time
 from pathlib import Path
 

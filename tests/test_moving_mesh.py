@@ -2,7 +2,6 @@
 emitters' motion, nothing tunnels through the moving mesh, and the cache carries the pose."""
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import h5py

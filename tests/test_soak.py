@@ -83,7 +83,7 @@ def test_cache_writer_soak_memory_levels_off(tmp_path):
             rss[f] = rss_mb()
     writer.finish_without = (checkpoint.GROUP,)
     writer.finish()
-    print(f"\nwriter soak: RSS at frames 100/200/300/400: "
+    print("\nwriter soak: RSS at frames 100/200/300/400: "
           + " / ".join(f"{rss[f]:.1f}" for f in sorted(rss)) + " MB")
     assert rss[400] - rss[300] < 0.5, rss
     assert rss[400] - rss[200] < 2.0, rss

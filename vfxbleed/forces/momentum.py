@@ -26,7 +26,6 @@ def momentum(P, v, rho, pr2, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
     """
     h = 0.5 * H
     eta2 = 0.01 * h * h
-    H2 = H * H
     laminar = 10.0 * nu * mass
     artificial = mass * alpha * c0 * h
     vrel = np.zeros(len(live))

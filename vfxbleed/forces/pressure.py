@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..kernels import kernel_dw, kernel_w
+from ..kernels import kernel_w
 from ..numba_config import pjit, prange
 
 
