@@ -221,10 +221,20 @@ def scatter_query(near, closest, normal, distance, velocity, face, hit, reach, f
             q_distance[i] = np.inf
 
 
+@jit
+def fastest(v, slots):
+    """Largest speed |v| (m/s) of the given slots (0 for none)."""
+    m = 0.0
+    for a in range(len(slots)):
+        i = slots[a]
+        m = max(m, v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
+    return math.sqrt(m)
+
+
 @pjit
-def kick_drift(P, v, acc, live, g, dt, step):
-    """v += dt (acc + g); P += dt v for live slots; step[a] = |dt v| (m). Returns the
-    largest |acc + g| (m/s^2)."""
+def kick_drift(P, v, acc, live, g, dt, step, age):
+    """v += dt (acc + g); P += dt v; age += dt for live slots; step[a] = |dt v| (m).
+    Returns the largest |acc + g| (m/s^2)."""
     amax = np.zeros(len(live))
     for a in prange(len(live)):
         i = live[a]
@@ -236,6 +246,7 @@ def kick_drift(P, v, acc, live, g, dt, step):
         P[i, 0] += dt * v[i, 0]
         P[i, 1] += dt * v[i, 1]
         P[i, 2] += dt * v[i, 2]
+        age[i] += dt
         step[a] = dt * math.sqrt(v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
     return math.sqrt(amax.max()) if len(live) else 0.0
 
@@ -393,9 +404,8 @@ class Simulation:
         if p.adhesion.method != "none" and len(live):
             self.adhere(live, acc)
         step = np.empty(len(live))
-        self.max_acc = kick_drift(s.P, s.v, acc, live, self.g, dt, step)  # 3
+        self.max_acc = kick_drift(s.P, s.v, acc, live, self.g, dt, step, s.age)  # 3
         self.t += dt
-        s.age[live] += dt
         for c in self.scene.colliders:
             c.set_time(self.t)
         bank.moved(live, step, [c.max_speed() if c in self.moving else 0.0
@@ -428,8 +438,7 @@ class Simulation:
                 self.remember_contacts(q, old)
         bank.moved(everyone, pushed[everyone], [0.0] * len(bank), dt)  # toward other surfaces
         nb.update(s.P, everyone, born=born, died=died)              # 6
-        self.max_speed = float(np.sqrt(np.max(np.einsum("ij,ij->i", s.v[everyone],
-                                                        s.v[everyone])))) if len(everyone) else 0.0
+        self.max_speed = fastest(s.v, everyone)
         self.substeps += 1
 
     def adhere(self, live: np.ndarray, acc: np.ndarray) -> None:

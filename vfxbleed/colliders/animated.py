@@ -61,11 +61,13 @@ class AnimatedMeshCollider(MeshCollider):
             self.vertex_velocities = self._delta * self.fps
             self._wp_velocities.assign(self.vertex_velocities.astype(np.float32))
             self._update_eps()
+            self._fastest = float(np.sqrt(np.max(np.sum(self.vertex_velocities ** 2, axis=1))))
         self.vertices = a + alpha * self._delta
         self._wp_points.assign(self.vertices.astype(np.float32))
         self._mesh.refit()
         self.t = t
 
     def max_speed(self) -> float:
-        """Fastest vertex speed of the current frame interval (m/s)."""
-        return float(np.sqrt(np.max(np.sum(self.vertex_velocities ** 2, axis=1))))
+        """Fastest vertex speed of the current frame interval (m/s); computed once per
+        interval (the solver asks twice per substep)."""
+        return self._fastest
