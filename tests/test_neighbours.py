@@ -63,3 +63,29 @@ def test_make_room_moves_new_points_clear_of_old_and_earlier_ones():
     assert (make_room(new[:1] + 5.0, normal[:1], old, gap, step, 20) == new[:1] + 5.0).all()
     capped = make_room(new, normal, old, gap, step, 1)
     assert np.all(capped[:, 1] - new[:, 1] <= step + 1e-12)
+
+
+def test_make_room_takes_the_same_places_by_scan_and_by_grid():
+    """Few births are placed by a direct scan, many through the grid: same result."""
+    rng = np.random.default_rng(9)
+    old = rng.uniform(0, 1, (3000, 3))
+    new = rng.uniform(0.2, 0.8, (40, 3))  # 40 x 3000 > the scan limit: the grid
+    normal = rng.normal(size=(40, 3))
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    by_grid = make_room(new, normal, old, 0.06, 0.05, 8)
+    # one point at a time is always a scan; placing them one by one in order is the same
+    # as placing them together (each sees the old points and the earlier new ones)
+    placed = np.zeros((0, 3))
+    for k in range(len(new)):
+        both = np.vstack([old, placed])
+        placed = np.vstack([placed, make_room(new[k:k + 1], normal[k:k + 1], both, 0.06, 0.05, 8)])
+    np.testing.assert_allclose(by_grid, placed, rtol=0, atol=1e-12)
+    assert np.any(np.linalg.norm(by_grid - new, axis=1) > 0)  # some had to move
+
+
+def test_union_of_sorted_slots():
+    from vfxbleed.neighbours import _union
+
+    a, b = np.array([1, 4, 7, 9]), np.array([2, 4, 8, 9, 12])
+    assert _union(a, b).tolist() == [1, 2, 4, 7, 8, 9, 12]
+    assert _union(a, np.zeros(0, np.int64)).tolist() == a.tolist()

@@ -209,10 +209,30 @@ def make_room(new, normal, old, gap, step, tries):
     ``step`` (m) at a time (at most ``tries`` times) until no point of ``old`` (m, 3) and
     no already placed new point is closer than ``gap`` (m). Returns the moved copy."""
     out = new.copy()
+    g2 = gap * gap
+    if len(new) * len(old) <= 65536:  # a few births among a few thousand: a direct scan
+        for k in range(len(out)):
+            for _ in range(tries):
+                blocked = False
+                for j in range(k):
+                    if (out[k, 0] - out[j, 0]) ** 2 + (out[k, 1] - out[j, 1]) ** 2 \
+                            + (out[k, 2] - out[j, 2]) ** 2 < g2:
+                        blocked = True
+                        break
+                if not blocked:
+                    for b in range(len(old)):
+                        if (out[k, 0] - old[b, 0]) ** 2 + (out[k, 1] - old[b, 1]) ** 2 \
+                                + (out[k, 2] - old[b, 2]) ** 2 < g2:
+                            blocked = True
+                            break
+                if not blocked:
+                    break
+                for d in range(3):
+                    out[k, d] += step * normal[k, d]
+        return out
     if len(old):
         lo, dims, cells, start, order = grid_build(old, np.arange(len(old)), gap)
         mask = len(start) - 2
-    g2 = gap * gap
     for k in range(len(out)):
         for _ in range(tries):
             blocked = False
@@ -244,6 +264,26 @@ def make_room(new, normal, old, gap, step, tries):
             for d in range(3):
                 out[k, d] += step * normal[k, d]
     return out
+
+
+@jit
+def _union(a, b):
+    """Sorted union of two sorted arrays of distinct slots."""
+    out = np.empty(len(a) + len(b), dtype=np.int64)
+    i = j = k = 0
+    while i < len(a) or j < len(b):
+        if j == len(b) or (i < len(a) and a[i] < b[j]):
+            out[k] = a[i]
+            i += 1
+        elif i == len(a) or b[j] < a[i]:
+            out[k] = b[j]
+            j += 1
+        else:
+            out[k] = a[i]
+            i += 1
+            j += 1
+        k += 1
+    return out[:k]
 
 
 @jit
@@ -311,7 +351,7 @@ class NeighbourList:
         if len(live):
             movers = _movers(P, live, self.P_ref, (self.skin / 3.0) ** 2)
             if len(movers):
-                fresh = np.union1d(born, movers) if len(born) else movers
+                fresh = _union(born, movers) if len(born) else movers
         if len(fresh) and not self._refresh(P, live, fresh):
             return True
         return False

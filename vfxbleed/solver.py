@@ -505,6 +505,8 @@ class Simulation:
         xu2013: derivative at t of the cubic through the current and three previous positions
         (Xu et al. 2013's trajectory tangent), exact for motions up to cubic in time.
         """
+        if not self.moving:  # a static skin: emitters at rest, no trajectory to keep
+            return np.zeros_like(positions)
         hist = self.emitter_history
         if not hist or hist[-1][0] != self.t:
             hist.append((self.t, positions.copy()))
