@@ -31,6 +31,23 @@ def _finite(x: float) -> bool:
     return x == x and abs(x) != float("inf")
 
 
+def _option_overrides(frames=None, fps=None, clip=None, animate=None, mesh_fps=None
+                      ) -> list[str]:
+    """The ``--set`` lines the shorthand options of ``bake`` and ``wedge`` stand for."""
+    out = []
+    if frames is not None:
+        out.append(f"solver.frames={frames}")
+    if fps is not None:
+        out.append(f"solver.fps={fps}")
+    if clip is not None:
+        out.append(f'animation.clip="{clip}"')
+    if animate is not None:
+        out.append(f'animation.builtin="{animate}"')
+    if mesh_fps is not None:
+        out.append(f"animation.fps={mesh_fps}")
+    return out
+
+
 def _writer_options(f):
     """--vdb, --usd and --voxel-size, shared by ``bake`` and ``export``."""
     f = click.option("--voxel-size", type=float, help="VDB voxel size in metres "
@@ -147,17 +164,8 @@ def bake(preset, mesh_path, scale, at, ray, frames, fps, seed, out, overrides, q
         raise click.UsageError("give --at or --ray, not both")
     placement = Placement(at=_floats(at, 3, "--at") if at else None,
                           ray=_floats(ray, 6, "--ray") if ray else None)
-    extra = list(overrides)
-    if frames is not None:
-        extra.append(f"solver.frames={frames}")
-    if fps is not None:
-        extra.append(f"solver.fps={fps}")
-    if clip is not None:
-        extra.append(f'animation.clip="{clip}"')
-    if animate is not None:
-        extra.append(f'animation.builtin="{animate}"')
-    if mesh_fps is not None:
-        extra.append(f"animation.fps={mesh_fps}")
+    extra = list(overrides) + _option_overrides(frames=frames, fps=fps, clip=clip,
+                                                animate=animate, mesh_fps=mesh_fps)
     params = load_preset(preset, extra)
     if not (scale > 0 and _finite(scale)):
         raise click.BadParameter(f"{scale}: must be a positive number", param_hint="--scale")

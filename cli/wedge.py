@@ -89,7 +89,7 @@ def wedge(preset, varies, list_path, seeds, seed, frames, overrides, mesh_path, 
     Re-running the same command skips the wedges whose caches are complete. Exit code 2
     when any wedge failed (wedges.json and the summary say why).
     """
-    from cli.main import _finite, _floats
+    from cli.main import _finite, _floats, _option_overrides
     from vfxbleed import wedge as wd
     from vfxbleed.scene import Placement
 
@@ -104,13 +104,7 @@ def wedge(preset, varies, list_path, seeds, seed, frames, overrides, mesh_path, 
     tile_size = _size(tile, "--tile")
     placement = Placement(at=_floats(at, 3, "--at") if at else None,
                           ray=_floats(ray, 6, "--ray") if ray else None)
-    base = list(overrides)
-    if frames is not None:
-        base.append(f"solver.frames={frames}")
-    if animate is not None:
-        base.append(f'animation.builtin="{animate}"')
-    if clip is not None:
-        base.append(f'animation.clip="{clip}"')
+    base = list(overrides) + _option_overrides(frames=frames, animate=animate, clip=clip)
 
     if list_path:
         sets = wd.read_wedge_list(list_path)

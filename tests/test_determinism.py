@@ -3,11 +3,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from cache_contents import contents
 from cli.main import main
 from vfxbleed.presets import load_preset
 from vfxbleed.scene import build_scene, load_character
@@ -19,21 +19,6 @@ def bake(out: Path, *extra: str) -> Path:
                                        "--out", str(out), *extra], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     return out
-
-
-def contents(path: Path) -> tuple[dict, dict]:
-    """({dataset path: array}, {object path: {attribute: value}}) of every object in the file."""
-    datasets, attrs = {}, {}
-    with h5py.File(path, "r") as f:
-        attrs["/"] = dict(f.attrs)
-
-        def visit(name, obj):
-            attrs[name] = dict(obj.attrs)
-            if isinstance(obj, h5py.Dataset):
-                datasets[name] = obj[()]
-
-        f.visititems(visit)
-    return datasets, attrs
 
 
 def test_two_bakes_with_the_same_seed_are_identical(tmp_path):

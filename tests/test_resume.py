@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from cache_contents import contents
 from cli.main import main
 from vfxbleed import checkpoint
 from vfxbleed.bake import BakeInterrupted, bake
@@ -29,21 +30,6 @@ VFXBLEED = [sys.executable, "-c", "from cli.main import main; main()"]
 VFXBLEED_PARALLEL = [sys.executable, "-c", "import vfxbleed.numba_config as c; "
                      "assert hasattr(c, 'PARALLEL_MIN'); c.PARALLEL_MIN = 1; "
                      "from cli.main import main; main()"]
-
-
-def contents(path: Path) -> tuple[dict, dict]:
-    """({dataset path: array}, {object path: {attribute: value}}) of every object in the file."""
-    datasets, attrs = {}, {}
-    with h5py.File(path, "r") as f:
-        attrs["/"] = dict(f.attrs)
-
-        def visit(name, obj):
-            attrs[name] = dict(obj.attrs)
-            if isinstance(obj, h5py.Dataset):
-                datasets[name] = obj[()]
-
-        f.visititems(visit)
-    return datasets, attrs
 
 
 def assert_same_cache(a: Path, b: Path, frames: int) -> None:
