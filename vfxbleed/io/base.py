@@ -122,3 +122,13 @@ def ensure_directory(directory: str | os.PathLike, what: str) -> Path:
     if not os.access(directory, os.W_OK | os.X_OK):
         raise CacheError(f"{directory}: {what} directory is not writable")
     return directory
+
+
+def publish(partial: str | os.PathLike, final: str | os.PathLike, what: str) -> None:
+    """Rename the finished ``partial`` file onto ``final`` (atomic within one file system:
+    readers see the old file or the whole new one), or raise CacheError naming both."""
+    try:
+        os.replace(partial, final)
+    except OSError as exc:
+        raise CacheError(f"{final}: cannot replace with {what}{partial} "
+                         f"({exc.strerror or exc})") from exc

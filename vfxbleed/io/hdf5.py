@@ -21,7 +21,7 @@ import numpy as np
 
 import vfxbleed
 from vfxbleed.errors import CacheError
-from vfxbleed.io.base import FRAME_LAYOUT, BakeInfo, FrameData, ensure_directory, frame_arrays, frame_name
+from vfxbleed.io.base import FRAME_LAYOUT, BakeInfo, FrameData, ensure_directory, frame_arrays, frame_name, publish
 
 FORMAT = "vfxbleed.particles"
 """Value of the root attribute ``format`` that marks a vfxbleed particle cache."""
@@ -212,12 +212,7 @@ class HDF5Writer:
         self._file.attrs["complete"] = True
         self._file.close()
         self._file = None
-        try:
-            os.replace(self.partial_path, self.path)
-        except OSError as exc:
-            raise CacheError(
-                f"{self.path}: cannot replace with finished cache {self.partial_path} ({exc.strerror or exc})"
-            ) from exc
+        publish(self.partial_path, self.path, "finished cache ")
 
     def _finish_copy(self) -> None:
         """finish(): copy everything but ``finish_without`` into ``<target>.compact.partial``

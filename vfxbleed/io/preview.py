@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from vfxbleed.errors import CacheError
-from vfxbleed.io.base import BakeInfo, FrameData, ensure_directory, frame_name
+from vfxbleed.io.base import BakeInfo, FrameData, ensure_directory, frame_name, publish
 
 OPENGL_WINDOW_VARIABLE = "VTK_DEFAULT_OPENGL_WINDOW"
 OFFSCREEN_WINDOW = "vtkOSOpenGLRenderWindow"
@@ -398,10 +398,7 @@ def write_png(path: str | os.PathLike, image: np.ndarray) -> Path:
         writer.Write()
         if writer.GetErrorCode() or not partial.is_file():
             raise CacheError(f"{path}: cannot write PNG (VTK error code {writer.GetErrorCode()})")
-        try:
-            os.replace(partial, path)
-        except OSError as exc:
-            raise CacheError(f"{path}: cannot replace with {partial} ({exc.strerror or exc})") from exc
+        publish(partial, path, "")
     except BaseException:  # an error or Ctrl-C mid-write: neither half a PNG nor its .partial stays
         partial.unlink(missing_ok=True)
         raise

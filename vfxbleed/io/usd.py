@@ -40,7 +40,7 @@ from pxr import Sdf, Tf, Usd, UsdGeom, Vt
 
 import vfxbleed
 from vfxbleed.errors import CacheError
-from vfxbleed.io.base import BakeInfo, FrameData, ensure_directory, frame_arrays
+from vfxbleed.io.base import BakeInfo, FrameData, ensure_directory, frame_arrays, publish
 
 ROOT_PATH = "/vfxbleed"
 BLOOD_PATH = "/vfxbleed/blood"
@@ -191,12 +191,7 @@ class USDWriter:
         if not saved:
             self._remove_partial()
             raise CacheError(f"{self.partial_path}: cannot save USD stage ({why})")
-        try:
-            os.replace(self.partial_path, self.path)
-        except OSError as exc:
-            raise CacheError(
-                f"{self.path}: cannot replace with finished USD file {self.partial_path} ({exc.strerror or exc})"
-            ) from exc
+        publish(self.partial_path, self.path, "finished USD file ")
 
     def abort(self) -> None:
         """Drop the in-memory stage and delete ``partial_path``: a USD export keeps no partial frames
