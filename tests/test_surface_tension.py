@@ -56,8 +56,8 @@ def _cube_simulation(method: str, scale: float = 1.0, artificial_viscosity: floa
     )
     L = side * p.particle_spacing
     P = fluid_block((0.0, 0.0, 0.0), (L, L, L), p.particle_spacing)
-    # A ground plane a metre below, out of reach (Phi = 0, no contacts): the solver
-    # cannot yet run with an empty collider list (boundary_density returns (0,) arrays).
+    # A ground plane a metre below, out of reach (Phi = 0, no contacts): the drop feels
+    # no surface at all.
     return Simulation(Scene(params=p, colliders=[GroundPlane(height=-1.0)],
                             initial=ParticleState.from_positions(P)))
 

@@ -55,36 +55,20 @@ def respond(
     return collided
 
 
-def film_drag(v: np.ndarray, query: SurfaceQuery, radius: float, band: float, friction: float,
-              mask: np.ndarray | None = None) -> np.ndarray:
-    """Drag on particles just off the surface, in place: the film of liquid wetting the skin.
-
-    v : (n, 3) m/s (modified); query : SurfaceQuery for the same n particles;
-    radius : particle radius m; band : gap beyond contact, in particle radii;
-    friction : fraction removed this substep; mask : (n,) bool, particles to consider.
-    A particle whose centre lies within radius (1 + band) of the surface loses the
-    fraction ``friction`` of its velocity relative to the surface, tangential and normal:
-    v <- v_s + (1 - friction)(v - v_s). Without it a particle that lifts off the skin by a
-    hair moves freely and adhesion slings it round convex limbs instead of holding it.
-    Returns the (n,) bool mask of dragged particles.
-    """
-    near = query.hit & (query.distance < radius * (1.0 + band)) & (query.distance > 0.0)
-    if mask is not None:
-        near &= mask
-    if band <= 0.0 or friction <= 0.0 or not near.any():
-        return near
-    vs = query.velocity[near]
-    v[near] = vs + (1.0 - friction) * (v[near] - vs)
-    return near
-
-
 @pjit
 def contact(P, v, live, normal, distance, velocity, hit, radius, restitution, friction, band,
             collided, pushed):
-    """:func:`respond` then :func:`film_drag` (on those that did not collide) for the live
-    slots, in place, over full-size arrays; a collided particle's distance becomes
-    ``radius``, ``collided[i]`` is set and the distance moved added to ``pushed[i]``.
-    ``band`` 0 skips the drag."""
+    """:func:`respond` then film drag (on those that did not collide) for the live slots,
+    in place, over full-size arrays.
+
+    Film drag: a particle whose centre lies within radius (1 + band) of the surface loses
+    the fraction ``friction`` of its velocity relative to the surface, tangential and
+    normal: v <- v_s + (1 - friction)(v - v_s). Without it a particle that lifts off the
+    skin by a hair moves freely and adhesion slings it round convex limbs instead of
+    holding it.
+
+    A collided particle's distance becomes ``radius``, ``collided[i]`` is set and the
+    distance moved added to ``pushed[i]``. ``band`` (particle radii) 0 skips the drag."""
     for a in prange(len(live)):
         i = live[a]
         if not hit[i]:

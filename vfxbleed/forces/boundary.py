@@ -46,38 +46,6 @@ class HalfSpace:
         """Phi (n,): the kernel's share beyond the surface, for signed distances (n,) m."""
         return np.interp(distance, self.d, self.phi, left=1.0, right=0.0)
 
-    def slope(self, distance: np.ndarray) -> np.ndarray:
-        """dPhi/dd (n,) 1/m."""
-        return np.interp(distance, self.d, self.dphi, left=0.0, right=0.0)
-
-
-def boundary_density(halfspace: HalfSpace, distances: list[np.ndarray], normals: list[np.ndarray],
-                     rest_density: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Boundary density (n,) kg/m^3 and its gradient (n, 3) kg/m^4 from several colliders.
-
-    Surfaces combine as independent fractions, rho_b = rho0 (1 - prod_k (1 - Phi_k)), so
-    the region behind two walls of a corner is not counted twice (on a lattice this is
-    within 1 percent of the exact missing mass at edges and corners; a plain sum
-    overshoots by 2-6 percent of rest density there).
-    distances, normals : per collider, (n,) m (inf where no surface is near) and (n, 3);
-    n : particle count (no colliders: zero boundary density).
-    """
-    keep = np.ones(n)
-    phis = [halfspace.fraction(d) for d in distances]
-    for phi in phis:
-        keep *= 1.0 - phi
-    grad = np.zeros((n, 3))
-    for phi, d, nrm in zip(phis, distances, normals):
-        others = keep / np.maximum(1.0 - phi, 1e-9)
-        grad += (halfspace.slope(d) * others)[:, None] * nrm
-    return rest_density * (1.0 - keep), rest_density * grad
-
-
-def boundary_pressure_acceleration(grad_rho_b: np.ndarray, pressure: np.ndarray,
-                                   rho: np.ndarray) -> np.ndarray:
-    """a_i = -2 p_i / rho_i^2 grad rho_b (n, 3) m/s^2: the boundary's mirrored pressure."""
-    return (-2.0 * pressure / (rho * rho))[:, None] * grad_rho_b
-
 
 def _missing_layers(H: float, kernel: str, spacing: float) -> float:
     """Sum of W s^3 over the lattice layers beyond a wall, for a particle at d = s/2."""
@@ -109,9 +77,14 @@ def _table(x, xs, ys, outside_lo, outside_hi):
 @pjit
 def boundary_terms(live, distance, normal, hit, d_tab, phi_tab, dphi_tab, rest_density,
                    rho_b, grad_b):
-    """Boundary density rho_b (n,) and its gradient grad_b (n, 3) for live particles from
-    every collider's query (distance (C, n), normal (C, n, 3), hit (C, n)), combined as
-    in :func:`boundary_density`; a fused loop over particles and colliders."""
+    """Boundary density rho_b (n,) kg/m^3 and its gradient grad_b (n, 3) kg/m^4 of the
+    live particles from every collider's query (distance (C, n) m, normal (C, n, 3),
+    hit (C, n); no hit: no contribution).
+
+    Surfaces combine as independent fractions, rho_b = rho0 (1 - prod_k (1 - Phi_k)), so
+    the region behind two walls of a corner is not counted twice (on a lattice this is
+    within 1 percent of the exact missing mass at edges and corners; a plain sum
+    overshoots by 2-6 percent of rest density there)."""
     C = distance.shape[0]
     for a in prange(len(live)):
         i = live[a]
