@@ -19,19 +19,11 @@ def _check(nb, P, alive, H):
         assert want <= set(row.tolist()), f"slot {i} misses {sorted(want - set(row.tolist()))}"
 
 
-@pytest.mark.parametrize("seed,box", [(0, 0.45), (1, 0.45), (2, 1.5), (3, 1.5)])
-def test_rows_hold_every_pair_within_the_support(seed, box):
-    """Bulk fluid (box 0.45: about 27 neighbours each) and scattered drops (1.5: about 1)
-    take the two grid layouts of the row refresh."""
-    rng = np.random.default_rng(seed)
-    n, H = 400, 0.1
-    P = rng.uniform(0.0, box, (n, 3))
-    alive = rng.random(n) < 0.7
-    nb = NeighbourList(H, 0.2 * H)
-    nb.update(P, np.flatnonzero(alive), force=True)
-    speed = np.where(rng.random(n) < 0.2, 0.05, 0.004)  # a fifth are fast movers
-    rebuilt = 0
-    for step in range(60):
+def _churn(nb, P, alive, H, rng, box, speed, steps):
+    """``steps`` substeps of random motion, deaths and births; rows checked after each.
+    Returns how many updates rebuilt every row and how many left exact rows."""
+    rebuilt = exact = 0
+    for step in range(steps):
         live = np.flatnonzero(alive)
         P[live] += speed[live, None] * rng.normal(size=(len(live), 3))
         died = live[rng.random(len(live)) < 0.03]
@@ -41,8 +33,45 @@ def test_rows_hold_every_pair_within_the_support(seed, box):
         P[born] = rng.uniform(0.0, box, (len(born), 3))
         alive[born] = True
         rebuilt += nb.update(P, np.flatnonzero(alive), born=born, died=died)
+        exact += nb.exact
         _check(nb, P, alive, H)
-    assert rebuilt < 10  # births, deaths and movers are handled without full rebuilds
+        if nb.exact:  # exact rows hold nothing beyond H
+            for i in np.flatnonzero(alive):
+                row = nb.nbr[i, :nb.cnt[i]]
+                assert np.all(np.sum((P[row] - P[i]) ** 2, axis=1) < H * H)
+    return rebuilt, exact
+
+
+@pytest.mark.parametrize("seed,box", [(0, 0.45), (1, 0.45), (2, 1.5), (3, 1.5)])
+def test_rows_hold_every_pair_within_the_support(seed, box):
+    """Bulk fluid (box 0.45: about 27 neighbours each) and scattered drops (1.5: about 1)
+    take the two grid layouts of the row refresh. A tenth of the particles move fast, the
+    rest a tenth of the skin per substep: the rows are kept up incrementally."""
+    rng = np.random.default_rng(seed)
+    n, H = 400, 0.1
+    P = rng.uniform(0.0, box, (n, 3))
+    alive = rng.random(n) < 0.7
+    nb = NeighbourList(H, 0.2 * H)
+    nb.update(P, np.flatnonzero(alive), force=True)
+    speed = np.where(rng.random(n) < 0.1, 0.05, 0.0012)
+    rebuilt, exact = _churn(nb, P, alive, H, rng, box, speed, 60)
+    assert rebuilt < 10 and exact < 10  # births, deaths and movers without full rebuilds
+
+
+@pytest.mark.parametrize("seed,box", [(4, 0.45), (5, 1.5)])
+def test_rows_go_exact_while_everything_moves_and_come_back(seed, box):
+    """Every particle moving a third of the skin per substep (a splash): exact rows,
+    rebuilt each substep; when the motion calms down, incremental rows again."""
+    rng = np.random.default_rng(seed)
+    n, H = 400, 0.1
+    P = rng.uniform(0.0, box, (n, 3))
+    alive = rng.random(n) < 0.7
+    nb = NeighbourList(H, 0.2 * H)
+    nb.update(P, np.flatnonzero(alive), force=True)
+    rebuilt, exact = _churn(nb, P, alive, H, rng, box, np.full(n, 0.006), 20)
+    assert exact >= 18
+    rebuilt, exact = _churn(nb, P, alive, H, rng, box, np.full(n, 0.0003), 20)
+    assert exact <= 1 and rebuilt <= 2 and not nb.exact
 
 
 def test_make_room_moves_new_points_clear_of_old_and_earlier_ones():

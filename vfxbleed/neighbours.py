@@ -6,23 +6,23 @@ radius, so entries that have drifted out of range cost a distance check, never a
 force. A particle's row is written afresh once it has moved a third of the skin from
 where it was when the row was last written (see :meth:`NeighbourList.update`).
 
-Full builds use scipy's cKDTree ``query_pairs`` (built with ``balanced_tree=False,
-compact_nodes=False``): measured here it beat a hashed uniform grid in numba by 3-4x
-(1k particles 1.2 vs 4.1 ms, 10k 16 vs 46 ms), because a cell of (support + skin) holds
-six times more candidates than the sphere. Births and deaths do not rebuild: a dying
-particle is struck from its neighbours' rows (its own row says which), a newborn's row
-is filled from a hashed grid of the live particles and it is appended to theirs. Emitters
-give a birth almost every substep, and a rebuild each time cost more than all the
-forces. Particles that moved too far get fresh rows the same way. The order within rows
-depends only on the sequence of builds and births, so results are the same on any
-thread count.
+Full builds count-sort the live particles into a grid of cells as wide as the search
+radius (a dense table when the particles' bounding box is small enough, hashed
+otherwise), copy their positions in cell order and scan the 27 cells around each
+particle as nine runs of consecutive entries, branch-free, one row per thread
+(:func:`_grid_rows`). Births and deaths do not rebuild: a dying particle is struck from
+its neighbours' rows (its own row says which), a newborn's row is filled from the grid
+and it is appended to theirs. Emitters give a birth almost every substep, and a rebuild
+each time cost more than all the forces. Particles that moved too far get fresh rows the
+same way, until most would: then every row is rebuilt exactly (see
+:class:`NeighbourList`). The order within rows depends only on the positions and the
+sequence of builds and births, so results are the same on any thread count.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .numba_config import jit, pjit, prange
 
@@ -95,43 +95,117 @@ def _cell_key(cx, cy, cz, dims, mask):
 
 
 @jit
-def grid_build(P, idx, R):
-    """Hashed grid of the points P[idx] in cells R wide, counting-sorted by bucket:
-    (lo (3,), dims (3,), cells (k, 3), start (T+1,), order (k,))."""
+def _cell_of(x, lo, C, pad):
+    """The cell of coordinate x (m) in a grid of cells C wide from lo with ``pad`` cells of
+    padding. Points far out (a blown-up particle) share the last cell and non-finite ones
+    the first: their distance tests then fail or succeed as they should, and no cell
+    index can leave the table."""
+    f = (x - lo) / C
+    return pad + int(min(f, 1048576.0)) if f >= 0.0 else pad
+
+
+@jit
+def grid_build(P, idx, C, pad):
+    """The points P[idx] counting-sorted into a hashed grid of cells C (m) wide, with
+    ``pad`` empty cells around them (the point x is in cell floor((x - lo) / C) + pad
+    along each axis): (lo (3,), dims (3,), free, start (T+1,), slot (k,),
+    pos (k, 3), cell (k, 3)). Bucket t holds entries start[t]:start[t+1] of slot (the
+    values of idx), pos (their points, copied so that a cell is read from consecutive
+    memory) and cell (their integer cells). ``free``: the grid fits the table, every
+    cell has its own bucket and a row of cells along x is one run of entries."""
     k = len(idx)
     lo = np.full(3, np.inf)
     for b in range(k):
         for d in range(3):
-            lo[d] = min(lo[d], P[idx[b], d])
+            if np.isfinite(P[idx[b], d]):
+                lo[d] = min(lo[d], P[idx[b], d])
     cells = np.empty((k, 3), dtype=np.int64)
-    dims = np.zeros(3, dtype=np.int64)
+    dims = np.ones(3, dtype=np.int64)
     for b in range(k):
         for d in range(3):
-            c = int((P[idx[b], d] - lo[d]) / R)
+            c = _cell_of(P[idx[b], d], lo[d], C, pad)
             cells[b, d] = c
-            dims[d] = max(dims[d], c + 3)
+            dims[d] = max(dims[d], c + pad + 1)
+    size = dims[0] * dims[1] * dims[2]
     T = 16
-    while T < 2 * k:
+    free = size <= 8 * k + 4096  # a dense block: one bucket per cell is cheap
+    while T < (size if free else 2 * k):
         T *= 2
+    mask = T - 1
     start = np.zeros(T + 1, dtype=np.int64)
     key = np.empty(k, dtype=np.int64)
     for b in range(k):
-        key[b] = _cell_key(cells[b, 0], cells[b, 1], cells[b, 2], dims, T - 1)
+        key[b] = _cell_key(cells[b, 0], cells[b, 1], cells[b, 2], dims, mask)
         start[key[b] + 1] += 1
     for t in range(T):
         start[t + 1] += start[t]
     fill = start[:-1].copy()
-    order = np.empty(k, dtype=np.int64)
+    slot = np.empty(k, dtype=np.int64)
+    pos = np.empty((k, 3))
+    cell = np.empty((k, 3), dtype=np.int64)
     for b in range(k):
-        order[fill[key[b]]] = b
+        e = fill[key[b]]
         fill[key[b]] += 1
-    return lo, dims, cells, start, order
+        slot[e] = idx[b]
+        for d in range(3):
+            pos[e, d] = P[idx[b], d]
+            cell[e, d] = cells[b, d]
+    return lo, dims, free, start, slot, pos, cell
 
 
-@jit
-def _cell_of(x, lo, R):
-    # points below the grid's corner get cell -1 or less, which no grid point has
-    return int(math.floor((x - lo) / R))
+@pjit
+def _grid_rows(live, pos, cell, start, dims, free, R, nbr, cnt, need):
+    """Rows of every slot in ``live`` (the grid's slots in bucket order, from
+    :func:`grid_build` with cells R wide and one cell of padding): the slots closer than
+    R (m), from the 27 cells around, which are nine runs of three buckets. need[a]: the row length of live[a] (rows longer than nbr's width
+    are cut; the caller widens and repeats). Branch-free: every candidate is written at
+    the row's end and kept only if close enough, so a random mix of near and far
+    candidates costs no mispredicted branch."""
+    cap = nbr.shape[1]
+    last = cap - 1
+    mask = len(start) - 2
+    R2 = R * R
+    for a in prange(len(live)):
+        i = live[a]
+        xi, yi, zi = pos[a, 0], pos[a, 1], pos[a, 2]
+        cx, cy, cz = cell[a, 0], cell[a, 1], cell[a, 2]
+        c = 0
+        for oz in range(-1, 2):
+            for oy in range(-1, 2):
+                ny, nz = cy + oy, cz + oz
+                t = _cell_key(cx - 1, ny, nz, dims, mask)
+                if free:  # the three cells along x are one run of entries
+                    for e in range(start[t], start[t + 3]):
+                        dx = xi - pos[e, 0]
+                        dy = yi - pos[e, 1]
+                        dz = zi - pos[e, 2]
+                        nbr[i, min(c, last)] = live[e]
+                        c += 1 if dx * dx + dy * dy + dz * dz < R2 else 0
+                    continue
+                # hashed: the three buckets are still neighbours (unless the table wraps
+                # round), but may hold other cells too
+                for run in range(2):
+                    if t + 3 <= mask + 1:
+                        e0, e1 = (start[t], start[t + 3]) if run == 0 else (0, 0)
+                    elif run == 0:
+                        e0, e1 = start[t], start[mask + 1]
+                    else:
+                        e0, e1 = 0, start[(t + 3) & mask]
+                    for e in range(e0, e1):
+                        dx = xi - pos[e, 0]
+                        dy = yi - pos[e, 1]
+                        dz = zi - pos[e, 2]
+                        ok = (dx * dx + dy * dy + dz * dz < R2) & (cell[e, 1] == ny) \
+                            & (cell[e, 2] == nz) & (abs(cell[e, 0] - cx) <= 1)
+                        nbr[i, min(c, last)] = live[e]
+                        c += 1 if ok else 0
+        for f in range(min(c, cap)):  # the slot itself (at distance 0) is not its neighbour
+            if nbr[i, f] == i:
+                c -= 1
+                nbr[i, f] = nbr[i, min(c, last)]
+                break
+        cnt[i] = min(c, cap)
+        need[a] = c
 
 
 @jit
@@ -146,18 +220,8 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref, dense):
     cap = nbr.shape[1]
     C = R if dense else 2.0 * R
     reach = 3 if dense else 2
-    lo, dims, cells, start, order = grid_build(P, live, C)
+    lo, dims, free, start, ss, sp, sc = grid_build(P, live, C, 1)
     mask = len(start) - 2
-    k = len(live)
-    sp = np.empty((k, 3))
-    sc = np.empty((k, 3), dtype=np.int64)
-    ss = np.empty(k, dtype=np.int64)
-    for e in range(k):
-        b = order[e]
-        ss[e] = live[b]
-        for d in range(3):
-            sp[e, d] = P[live[b], d]
-            sc[e, d] = cells[b, d]
     R2 = R * R
     first = np.empty(3, dtype=np.int64)
     step = np.empty(3, dtype=np.int64)
@@ -165,12 +229,12 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref, dense):
         i = born[a]
         xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
         for d in range(3):
-            f = (P[i, d] - lo[d]) / C
-            c = int(math.floor(f))
+            c = _cell_of(P[i, d], lo[d], C, 1)
             if dense:  # cells R wide: the 27 around
                 first[d], step[d] = c - 1, 1
             else:  # cells 2R wide: the 2 per axis a sphere of radius R can touch
-                first[d], step[d] = c, (1 if f - c >= 0.5 else -1)
+                f = (P[i, d] - lo[d]) / C
+                first[d], step[d] = c, (1 if f - math.floor(f) >= 0.5 else -1)
         for ox in range(reach):
             for oy in range(reach):
                 for oz in range(reach):
@@ -231,7 +295,7 @@ def make_room(new, normal, old, gap, step, tries):
                     out[k, d] += step * normal[k, d]
         return out
     if len(old):
-        lo, dims, cells, start, order = grid_build(old, np.arange(len(old)), gap)
+        lo, dims, free, start, slot, pos, cell = grid_build(old, np.arange(len(old)), gap, 1)
         mask = len(start) - 2
     for k in range(len(out)):
         for _ in range(tries):
@@ -243,20 +307,19 @@ def make_room(new, normal, old, gap, step, tries):
                     blocked = True
                     break
             if not blocked and len(old):
-                cx = _cell_of(out[k, 0], lo[0], gap)
-                cy = _cell_of(out[k, 1], lo[1], gap)
-                cz = _cell_of(out[k, 2], lo[2], gap)
+                cx = _cell_of(out[k, 0], lo[0], gap, 1)
+                cy = _cell_of(out[k, 1], lo[1], gap, 1)
+                cz = _cell_of(out[k, 2], lo[2], gap, 1)
                 for ox in range(-1, 2):
                     for oy in range(-1, 2):
                         for oz in range(-1, 2):
                             nx, ny, nz = cx + ox, cy + oy, cz + oz
                             t = _cell_key(nx, ny, nz, dims, mask)
                             for e in range(start[t], start[t + 1]):
-                                b = order[e]
-                                if cells[b, 0] != nx or cells[b, 1] != ny or cells[b, 2] != nz:
+                                if cell[e, 0] != nx or cell[e, 1] != ny or cell[e, 2] != nz:
                                     continue
-                                d = (out[k, 0] - old[b, 0]) ** 2 + (out[k, 1] - old[b, 1]) ** 2 \
-                                    + (out[k, 2] - old[b, 2]) ** 2
+                                d = (out[k, 0] - pos[e, 0]) ** 2 + (out[k, 1] - pos[e, 1]) ** 2 \
+                                    + (out[k, 2] - pos[e, 2]) ** 2
                                 if d < g2:
                                     blocked = True
             if not blocked:
@@ -301,14 +364,43 @@ def _movers(P, live, P_ref, limit2):
     return out[:k]
 
 
+@jit
+def _refresh_rate(P, live, P_ref, limit):
+    """Mean over live slots of min(1, moved / limit): with rows written at P_ref one
+    substep ago, the share of rows the incremental path would rewrite per substep at
+    this speed (a row is rewritten every limit / moved substeps)."""
+    s = 0.0
+    for a in range(len(live)):
+        i = live[a]
+        d = math.sqrt((P[i, 0] - P_ref[i, 0]) ** 2 + (P[i, 1] - P_ref[i, 1]) ** 2
+                      + (P[i, 2] - P_ref[i, 2]) ** 2)
+        s += min(d / limit, 1.0)
+    return s / max(len(live), 1)
+
+
+# Above this share of rows to rewrite in a substep, every row is rebuilt exactly (radius H,
+# no skin) instead; below 0.7 of it the incremental rows come back. Measured on the dam
+# break at 10k particles: a fresh row by strike + insert cost 0.8 us, an exact rebuild
+# 0.27 us per particle, plus the skin rows' rebuild on the way back.
+EXACT_SHARE = 0.3
+
+
 class NeighbourList:
-    """Amortised fixed-radius neighbours of particle slots.
+    """Neighbours of particle slots, in one of two modes.
+
+    Incremental (slow and sparse flows): rows within support + skin, rewritten for births,
+    deaths and particles that moved a third of the skin, rebuilt only when that is most
+    of them. Exact (splashing bulk fluid, where most particles would need a fresh row every
+    substep anyway): every row rebuilt each update from a cell grid, holding the
+    neighbours closer than the support alone, which also halves the rows the force
+    passes read. Each update picks the mode from how far particles moved.
 
     support : kernel support radius H (m)
     skin : extra search distance (m)
     nbr (n, cap) int32 (int64 past 2^31 slots), cnt (n,) int32 : the rows, by slot
     within (n,) int32 : how many of a row's first entries are closer than H (written by
         the density pass, which moves them to the front)
+    exact : the rows were rebuilt exactly at the last update (valid for those positions only)
     """
 
     def __init__(self, support: float, skin: float):
@@ -320,6 +412,7 @@ class NeighbourList:
         self.live = np.zeros(0, dtype=np.int64)
         self.P_ref = np.zeros((0, 3))
         self.builds = 0
+        self.exact = False
 
     @property
     def radius(self) -> float:
@@ -340,8 +433,13 @@ class NeighbourList:
         fresh side, which is the skin."""
         live = np.asarray(live, dtype=np.int64)
         n = len(P)
+        limit = self.skin / 3.0
         if force or len(self.cnt) != n:
-            self._build(P, live)
+            self._build(P, live, exact=False)
+            return True
+        if self.exact:  # stay exact while the incremental rows would churn
+            share = _refresh_rate(P, live, self.P_ref, limit) if limit > 0 else 1.0
+            self._build(P, live, exact=share > 0.7 * EXACT_SHARE)
             return True
         if died is not None and len(died):
             _strike(np.asarray(died, np.int64), self.nbr, self.cnt)
@@ -349,18 +447,18 @@ class NeighbourList:
         self.live = live
         fresh = born
         if len(live):
-            movers = _movers(P, live, self.P_ref, (self.skin / 3.0) ** 2)
+            movers = _movers(P, live, self.P_ref, limit ** 2)
             if len(movers):
                 fresh = _union(born, movers) if len(born) else movers
+        if len(fresh) > EXACT_SHARE * len(live):
+            self._build(P, live, exact=True)
+            return True
         if len(fresh) and not self._refresh(P, live, fresh):
             return True
         return False
 
     def _refresh(self, P: np.ndarray, live: np.ndarray, slots: np.ndarray) -> bool:
         """New rows for ``slots`` by a direct scan; False if it rebuilt everything instead."""
-        if len(slots) > 0.9 * len(live):
-            self._build(P, live)
-            return False
         mark = np.zeros(len(P), dtype=np.bool_)
         mark[slots] = True
         _strike(slots, self.nbr, self.cnt)
@@ -368,28 +466,36 @@ class NeighbourList:
         dense = len(live) > 0 and int(self.cnt[live].sum()) > 12 * len(live)
         if not _insert(P, slots, mark, live, self.radius, self.nbr, self.cnt, self.P_ref,
                        dense):
-            self._build(P, live)
+            self._build(P, live, exact=False)
             return False
         return True
 
-    def _build(self, P: np.ndarray, live: np.ndarray) -> None:
+    def _build(self, P: np.ndarray, live: np.ndarray, exact: bool) -> None:
+        """Every row afresh from a cell grid: within the support alone (``exact``) or
+        support + skin. Rows keep their width while it fits (exact rows are shorter);
+        skin rows get room for births between builds, half as many again and at least 16
+        more than the longest."""
         n = len(P)
         self.live = np.array(live, dtype=np.int64)
         self.builds += 1
+        self.exact = bool(exact)
         self.P_ref = np.array(P, dtype=np.float64)
-        pts = P[self.live]
-        if len(pts) > 1:
-            tree = cKDTree(pts, balanced_tree=False, compact_nodes=False)
-            pairs = tree.query_pairs(self.radius, output_type="ndarray").astype(np.int64)
-        else:
-            pairs = np.zeros((0, 2), dtype=np.int64)
-        per = np.bincount(pairs.ravel(), minlength=len(pts)) if len(pairs) else np.zeros(1, int)
-        # room for births between builds: half as many again, and at least 16 more
-        cap = int(max(per.max(initial=0) * 1.5, per.max(initial=0) + 16))
-        index = np.int32 if n < 2 ** 31 else np.int64  # half the memory traffic
-        self.nbr = np.zeros((n, cap), dtype=index)
-        self.cnt = np.zeros(n, dtype=np.int32)
         if len(self.within) != n:
             self.within = np.zeros(n, dtype=np.int32)
-        _fill_rows(pairs, self.live, self.nbr, self.cnt)
-
+        index = np.int32 if n < 2 ** 31 else np.int64  # half the memory traffic
+        if self.nbr.shape[0] != n or self.nbr.dtype != index:
+            self.nbr = np.zeros((n, 16), dtype=index)
+        self.cnt = np.zeros(n, dtype=np.int32)
+        R = self.support if exact else self.radius
+        if len(live) == 0:
+            return
+        _, dims, free, start, slots, pos, cell = grid_build(P, self.live, R, 1)
+        need = np.zeros(len(live), dtype=np.int64)
+        grid = (slots, pos, cell, start, dims, free, R)
+        _grid_rows(*grid, self.nbr, self.cnt, need)
+        longest = int(need.max())
+        want = max(int(longest * 1.5), longest + 16)
+        cap = self.nbr.shape[1]
+        if longest > cap or (not exact and not want <= cap <= 2 * want):
+            self.nbr = np.zeros((n, want), dtype=index)
+            _grid_rows(*grid, self.nbr, self.cnt, need)

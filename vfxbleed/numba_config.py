@@ -27,13 +27,19 @@ prange = numba.prange
 # scenes: 1k-2.5k particles ran 1.7x slower with the pool). Every kernel gathers per
 # particle, so both variants give bit-identical results.
 PARALLEL_MIN = 8192
+# Kernels of a few arithmetic operations per particle (integration, contact, boundary
+# terms: 10-20 ns each) start this many times later: at 10k particles two threads took
+# 0.12 ms per contact pass against 0.015 ms on one, the pool's wake-up dominating.
+LIGHT_FACTOR = 16
 
 
-def pjit(fn):
+def pjit(fn=None, *, light: bool = False):
     """A kernel over the particles ``live`` (an argument of that name), compiled twice,
     parallel (``prange`` over threads) and serial, each cached; a call takes the parallel
-    one when ``live`` holds at least PARALLEL_MIN particles and more than one thread is
-    allowed."""
+    one when ``live`` holds at least PARALLEL_MIN particles (LIGHT_FACTOR times as many
+    for a ``light`` kernel) and more than one thread is allowed."""
+    if fn is None:
+        return functools.partial(pjit, light=light)
     parallel = numba.njit(cache=True, parallel=True, fastmath=False)(fn)
     clone = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial",
                                fn.__defaults__, fn.__closure__)
@@ -42,9 +48,11 @@ def pjit(fn):
     serial = numba.njit(cache=True, fastmath=False)(clone)
     where = fn.__code__.co_varnames[:fn.__code__.co_argcount].index("live")
 
+    factor = LIGHT_FACTOR if light else 1
+
     @functools.wraps(fn)
     def call(*args):
-        if len(args[where]) >= PARALLEL_MIN and numba.get_num_threads() > 1:
+        if len(args[where]) >= factor * PARALLEL_MIN and numba.get_num_threads() > 1:
             return parallel(*args)
         return serial(*args)
 

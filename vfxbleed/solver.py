@@ -231,7 +231,7 @@ def fastest(v, slots):
     return math.sqrt(m)
 
 
-@pjit
+@pjit(light=True)
 def kick_drift(P, v, acc, live, g, dt, step, age):
     """v += dt (acc + g); P += dt v; age += dt for live slots; step[a] = |dt v| (m).
     Returns the largest |acc + g| (m/s^2)."""

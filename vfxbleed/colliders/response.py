@@ -55,7 +55,7 @@ def respond(
     return collided
 
 
-@pjit
+@pjit(light=True)
 def contact(P, v, live, normal, distance, velocity, hit, radius, restitution, friction, band,
             collided, pushed):
     """:func:`respond` then film drag (on those that did not collide) for the live slots,

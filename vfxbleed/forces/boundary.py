@@ -74,7 +74,7 @@ def _table(x, xs, ys, outside_lo, outside_hi):
     return ys[k] * (1.0 - f) + ys[k + 1] * f
 
 
-@pjit
+@pjit(light=True)
 def boundary_terms(live, distance, normal, hit, d_tab, phi_tab, dphi_tab, rest_density,
                    rho_b, grad_b):
     """Boundary density rho_b (n,) kg/m^3 and its gradient grad_b (n, 3) kg/m^4 of the
