@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vfxbleed.neighbours import NeighbourList, make_room
+from vfxbleed.neighbours import NeighbourList, grid_build, make_room
 
 
 def _check(nb, P, alive, H):
@@ -118,3 +118,27 @@ def test_union_of_sorted_slots():
     a, b = np.array([1, 4, 7, 9]), np.array([2, 4, 8, 9, 12])
     assert _union(a, b).tolist() == [1, 2, 4, 7, 8, 9, 12]
     assert _union(a, np.zeros(0, np.int64)).tolist() == a.tolist()
+
+
+@pytest.mark.parametrize("box", [0.45, 30.0])
+def test_half_and_full_grid_scans_give_the_same_rows(box):
+    """The one-thread half scan (below PARALLEL_MIN particles) and the per-thread full
+    scan find the same pairs, on a dense table (box 0.45) and a hashed one (30 m: the
+    grid does not fit a table of 2k buckets)."""
+    rng = np.random.default_rng(7)
+    n, H = 3000, 0.1
+    P = rng.uniform(0.0, box, (n, 3))
+    if box > 1:  # clusters far apart, so that rows are not empty
+        P = rng.uniform(0.0, 0.3, (n, 3)) + rng.integers(0, 100, (n, 1)) * box / 100
+    live = np.flatnonzero(rng.random(n) < 0.8)
+    rows = {}
+    for how in ("_half", "_full"):
+        nb = NeighbourList(H, 0.0)
+        nb.update(P, live, force=True)  # sizes the rows
+        grid = grid_build(P, live, H, 1)
+        assert grid[2] == (box < 1)  # dense table or hashed
+        nb.cnt[:] = 0
+        getattr(nb, how)(grid, H)
+        rows[how] = [sorted(nb.nbr[i, :nb.cnt[i]].tolist()) for i in live]
+    assert rows["_half"] == rows["_full"]
+    assert sum(map(len, rows["_full"])) > 2 * len(live)

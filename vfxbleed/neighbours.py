@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from .numba_config import jit, pjit, prange
+from .numba_config import PARALLEL_MIN, jit, pjit, prange
 
 @pjit
 def count_within(P, live, nbr, cnt, H, out):
@@ -41,35 +41,6 @@ def count_within(P, live, nbr, cnt, H, out):
             if dx * dx + dy * dy + dz * dz < H2:
                 c += 1
         out[i] = c
-
-
-@jit
-def _fill_rows(pairs, live, nbr, cnt):
-    """Rows from the pairs (local indices into ``live``), each row in ascending slot
-    order (neighbours are then read from memory in order): both directions of every
-    pair are counting-sorted by their target first, then appended to their source row."""
-    k = len(live)
-    start = np.zeros(k + 1, dtype=np.int64)
-    for e in range(pairs.shape[0]):
-        start[pairs[e, 0] + 1] += 1
-        start[pairs[e, 1] + 1] += 1
-    for a in range(k):
-        start[a + 1] += start[a]
-    src = np.empty(start[k], dtype=np.int64)
-    for e in range(pairs.shape[0]):
-        a, b = pairs[e, 0], pairs[e, 1]
-        src[start[b]] = a
-        start[b] += 1
-        src[start[a]] = b
-        start[a] += 1
-    e = 0
-    for t in range(k):  # start[t] is now the end of target t's run
-        j = live[t]
-        while e < start[t]:
-            i = live[src[e]]
-            nbr[i, cnt[i]] = j
-            cnt[i] += 1
-            e += 1
 
 
 @jit
@@ -206,6 +177,50 @@ def _grid_rows(live, pos, cell, start, dims, free, R, nbr, cnt, need):
                 break
         cnt[i] = min(c, cap)
         need[a] = c
+
+
+@jit
+def _half_rows(live, pos, cell, start, dims, free, R, nbr, cnt):
+    """The rows of :func:`_grid_rows` (same grid, same pairs) from half the scans, on one
+    thread: each pair is found once, by the particle whose offset to the other's line of
+    cells is forward, or within one line by the one earlier in bucket order, and written
+    into both rows. cnt (n,) must be zero for the slots ``live``; afterwards it holds the
+    true row lengths (rows longer than nbr's width are cut; the caller widens and
+    repeats)."""
+    last = nbr.shape[1] - 1
+    mask = len(start) - 2
+    R2 = R * R
+    for a in range(len(live)):
+        i = live[a]
+        xi, yi, zi = pos[a, 0], pos[a, 1], pos[a, 2]
+        cx, cy, cz = cell[a, 0], cell[a, 1], cell[a, 2]
+        for line in range(5):  # own line, then (dy, dz) = (1, 0), (-1, 1), (0, 1), (1, 1)
+            oy = 0 if line == 0 else (1 if line == 1 else line - 3)
+            oz = 0 if line < 2 else 1
+            ny, nz = cy + oy, cz + oz
+            t = _cell_key(cx - 1, ny, nz, dims, mask)
+            for run in range(2):
+                if t + 3 <= mask + 1:
+                    e0, e1 = (start[t], start[t + 3]) if run == 0 else (0, 0)
+                elif run == 0:
+                    e0, e1 = start[t], start[mask + 1]
+                else:
+                    e0, e1 = 0, start[(t + 3) & mask]
+                if line == 0:
+                    e0 = max(e0, a + 1)
+                for e in range(e0, e1):
+                    dx = xi - pos[e, 0]
+                    dy = yi - pos[e, 1]
+                    dz = zi - pos[e, 2]
+                    ok = dx * dx + dy * dy + dz * dz < R2
+                    if not free:  # another cell may share the bucket
+                        ok = ok & (cell[e, 1] == ny) & (cell[e, 2] == nz) \
+                            & (abs(cell[e, 0] - cx) <= 1)
+                    j = live[e]
+                    nbr[i, min(cnt[i], last)] = j
+                    nbr[j, min(cnt[j], last)] = i
+                    cnt[i] += 1 if ok else 0
+                    cnt[j] += 1 if ok else 0
 
 
 @jit
@@ -489,13 +504,27 @@ class NeighbourList:
         R = self.support if exact else self.radius
         if len(live) == 0:
             return
-        _, dims, free, start, slots, pos, cell = grid_build(P, self.live, R, 1)
-        need = np.zeros(len(live), dtype=np.int64)
-        grid = (slots, pos, cell, start, dims, free, R)
-        _grid_rows(*grid, self.nbr, self.cnt, need)
-        longest = int(need.max())
+        grid = grid_build(P, self.live, R, 1)
+        rows = self._half if len(live) < PARALLEL_MIN else self._full
+        longest = rows(grid, R)
         want = max(int(longest * 1.5), longest + 16)
         cap = self.nbr.shape[1]
         if longest > cap or (not exact and not want <= cap <= 2 * want):
             self.nbr = np.zeros((n, want), dtype=index)
-            _grid_rows(*grid, self.nbr, self.cnt, need)
+            rows(grid, R)
+
+    def _full(self, grid, R: float) -> int:
+        """Rows by :func:`_grid_rows` (one per thread); returns the longest row's length."""
+        _, dims, free, start, slots, pos, cell = grid
+        need = np.zeros(len(slots), dtype=np.int64)
+        _grid_rows(slots, pos, cell, start, dims, free, R, self.nbr, self.cnt, need)
+        return int(need.max())
+
+    def _half(self, grid, R: float) -> int:
+        """Rows by :func:`_half_rows` (half the scans, one thread); the longest's length."""
+        _, dims, free, start, slots, pos, cell = grid
+        self.cnt[slots] = 0
+        _half_rows(slots, pos, cell, start, dims, free, R, self.nbr, self.cnt)
+        longest = int(self.cnt[slots].max())
+        np.minimum(self.cnt, self.nbr.shape[1], out=self.cnt)
+        return longest
