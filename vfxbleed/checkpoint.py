@@ -39,7 +39,8 @@ VERSION = 1
 GROUP = "checkpoint"
 _NEXT = "checkpoint_next"
 
-REBUILT = frozenset({"scene", "halfspace", "adhesion_table", "moving", "character"})
+REBUILT = frozenset({"scene", "halfspace", "adhesion_table", "moving", "character",
+                     "half", "part_rho", "part_acc"})
 """Simulation attributes the constructor rebuilds from the scene: never saved."""
 
 IDENTITY = ("frames", "seed", "placement", "on_instability", "mesh_sha256", "preset_toml")

@@ -30,8 +30,8 @@ from .colliders.response import contact
 from .emitters import EmitterBinding, SpawnSchedule, spawn_positions
 from .forces.adhesion import AdhesionTable, adhesion_acceleration
 from .forces.boundary import HalfSpace, boundary_terms
-from .forces.momentum import momentum
-from .forces.pressure import density
+from .forces.momentum import momentum_pass
+from .forces.pressure import CHUNKS, density_pass
 from .forces.surface_tension import surface_tension_acceleration
 from .io.base import FrameData
 from .kernels import KERNEL_IDS
@@ -300,6 +300,9 @@ class Simulation:
         self.rho_b = np.zeros(n)
         self.grad_b = np.zeros((n, 3))
         self.pr2 = np.zeros(n)
+        self.half = np.zeros(n, dtype=np.int32)  # scratch of the pair passes
+        self.part_rho = np.zeros((CHUNKS, n))
+        self.part_acc = np.zeros((CHUNKS, n, 3))
         self.queries = QueryBank(scene.colliders, n, self.query_distance, self.H)
         self.ready = False  # births at t = 0 and the first queries are done
         self.substeps = 0
@@ -387,8 +390,8 @@ class Simulation:
         boundary_terms(live, bank.distance, bank.normal, bank.hit, self.halfspace.d,
                        self.halfspace.phi, self.halfspace.dphi, p.fluid.rest_density,
                        self.rho_b, self.grad_b)
-        density(s.P, live, nb.nbr, nb.cnt, self.mass, self.H, self.kind, self.rho_b,
-                s.density, nb.within)                               # 1
+        density_pass(s.P, live, nb.nbr, nb.cnt, self.mass, self.H, self.kind, self.rho_b,
+                     s.density, nb.within, self.half, self.part_rho)  # 1
         acc = self.acc
         acc[live] = 0.0                                             # 2
         f = p.fluid
@@ -396,9 +399,10 @@ class Simulation:
                               f.rest_density,
                               f.rest_density * f.speed_of_sound ** 2 / f.tait_exponent,
                               f.tait_exponent, acc)
-        self.max_rel_speed = momentum(s.P, s.v, s.density, self.pr2, live, nb.nbr, nb.within,
-                                      self.mass, self.H, self.kind, f.viscosity,
-                                      f.artificial_viscosity, f.speed_of_sound, acc)
+        self.max_rel_speed = momentum_pass(s.P, s.v, s.density, self.pr2, live, nb.nbr,
+                                           self.half, self.mass, self.H, self.kind,
+                                           f.viscosity, f.artificial_viscosity,
+                                           f.speed_of_sound, acc, self.part_acc)
         surface_tension_acceleration(p.surface_tension, f, s.P, s.density, live, nb.nbr,
                                      nb.within, self.mass, self.H, self.kind, self.radius, acc)
         if p.adhesion.method != "none" and len(live):

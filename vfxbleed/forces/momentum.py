@@ -16,53 +16,87 @@ from ..numba_config import pjit, prange
 
 
 @pjit
-def momentum(P, v, rho, pr2, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
-    """Add pressure and viscous accelerations to acc (n, 3) m/s^2 for live slots.
+def momentum_pass(P, v, rho, pr2, live, nbr, half, mass, H, kind, nu, alpha, c0, acc, part):
+    """Add pressure and viscous accelerations to acc (n, 3) m/s^2 for live slots, each
+    pair computed once from its smaller slot's row (the first half[i] entries of row i,
+    ordered by :func:`vfxbleed.forces.pressure.split_row`) and applied to both: the pair
+    force is antisymmetric, so a_j gets the negative of a_i's term (equal masses).
 
     pr2 : (n,) p / rho^2 (Pa m^6 / kg^2); nu kinematic viscosity m^2/s; alpha artificial
-    viscosity; c0 speed of sound m/s. Returns the largest approach speed
-    -v_ij . x_ij / |x_ij| (m/s) over pairs closer than H, for the CFL limit (Monaghan
-    1992's signal velocity: pairs moving apart do not limit the step).
+    viscosity; c0 speed of sound m/s; part (CHUNKS, n, 3) scratch for the chunks' partial
+    sums. Returns the largest approach speed -v_ij . x_ij / |x_ij| (m/s) over pairs
+    closer than H, for the CFL limit (Monaghan 1992's signal velocity: pairs moving apart
+    do not limit the step).
     """
     h = 0.5 * H
     eta2 = 0.01 * h * h
     laminar = 10.0 * nu * mass
     artificial = mass * alpha * c0 * h
-    vrel = np.zeros(len(live))
-    for a in prange(len(live)):
-        i = live[a]
-        pi = pr2[i]
-        xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
-        ui, vi, wi = v[i, 0], v[i, 1], v[i, 2]
-        rhoi = rho[i]
+    k = len(live)
+    K = part.shape[0]
+    vrel = np.zeros(K)
+    for a in prange(k):
+        for c in range(K):
+            for d in range(3):
+                part[c, live[a], d] = 0.0
+    for c in prange(K):
         vmax = 0.0
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for e in range(cnt[i]):  # branch-free: terms vanish beyond H (see kernels.py)
-            j = nbr[i, e]
-            dx = xi - P[j, 0]
-            dy = yi - P[j, 1]
-            dz = zi - P[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            r = math.sqrt(r2)
-            inv_r = 1.0 / max(r, 1e-300)
-            gw = kernel_dw(r, H, kind) * inv_r  # grad W_ij = gw x_ij; 0 at r = 0, r >= H
-            vx = ui - v[j, 0]
-            vy = vi - v[j, 1]
-            vz = wi - v[j, 2]
-            vdotx = vx * dx + vy * dy + vz * dz
-            approach = -vdotx * inv_r if r < H else 0.0
-            vmax = max(vmax, approach)
-            mu_rho = vdotx / ((r2 + eta2) * 0.5 * (rhoi + rho[j]))  # mu_ij / rho_ij
-            coef = laminar * mu_rho - mass * (pi + pr2[j])
-            coef += artificial * mu_rho if vdotx < 0.0 else 0.0
-            f = coef * gw
-            ax += f * dx
-            ay += f * dy
-            az += f * dz
-        acc[i, 0] += ax
-        acc[i, 1] += ay
-        acc[i, 2] += az
-        vrel[a] = vmax
-    return vrel.max() if len(live) else 0.0
+        for a in range(c * k // K, (c + 1) * k // K):
+            i = live[a]
+            pi = pr2[i]
+            xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
+            ui, vi, wi = v[i, 0], v[i, 1], v[i, 2]
+            rhoi = rho[i]
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            for e in range(half[i]):  # branch-free: terms vanish at r = 0 (see kernels.py)
+                j = nbr[i, e]
+                dx = xi - P[j, 0]
+                dy = yi - P[j, 1]
+                dz = zi - P[j, 2]
+                r2 = dx * dx + dy * dy + dz * dz
+                r = max(math.sqrt(r2), 1e-300)
+                # one division for both 1 / r and mu_ij / rho_ij (the divider is the
+                # pass's bottleneck, and the second thread shares it)
+                den = (r2 + eta2) * 0.5 * (rhoi + rho[j])
+                inv = 1.0 / (r * den)
+                inv_r = den * inv
+                gw = kernel_dw(r, H, kind) * inv_r  # grad W_ij = gw x_ij
+                vx = ui - v[j, 0]
+                vy = vi - v[j, 1]
+                vz = wi - v[j, 2]
+                vdotx = vx * dx + vy * dy + vz * dz
+                vmax = max(vmax, -vdotx * inv_r)
+                mu_rho = vdotx * r * inv  # mu_ij / rho_ij
+                coef = laminar * mu_rho - mass * (pi + pr2[j])
+                coef += artificial * mu_rho if vdotx < 0.0 else 0.0
+                f = coef * gw
+                ax += f * dx
+                ay += f * dy
+                az += f * dz
+                part[c, j, 0] -= f * dx
+                part[c, j, 1] -= f * dy
+                part[c, j, 2] -= f * dz
+            part[c, i, 0] += ax
+            part[c, i, 1] += ay
+            part[c, i, 2] += az
+        vrel[c] = vmax
+    for a in prange(k):
+        i = live[a]
+        for d in range(3):
+            s = 0.0
+            for c in range(K):
+                s += part[c, i, d]
+            acc[i, d] += s
+    return vrel.max()
+
+
+def momentum(P, v, rho, pr2, live, nbr, cnt, mass, H, kind, nu, alpha, c0, acc):
+    """:func:`momentum_pass` for rows of any candidates (``cnt`` entries each, beyond H
+    or not), ordered here first; for callers outside the solver's loop."""
+    from .pressure import CHUNKS, order_rows
+
+    half = order_rows(P, np.asarray(live, np.int64), nbr, cnt, H)
+    return momentum_pass(P, v, rho, pr2, live, nbr, half, mass, H, kind, nu, alpha, c0, acc,
+                         np.zeros((CHUNKS, len(P), 3)))
