@@ -121,24 +121,22 @@ def test_union_of_sorted_slots():
 
 
 @pytest.mark.parametrize("box", [0.45, 30.0])
-def test_half_and_full_grid_scans_give_the_same_rows(box):
-    """The one-thread half scan (below PARALLEL_MIN particles) and the per-thread full
-    scan find the same pairs, on a dense table (box 0.45) and a hashed one (30 m: the
-    grid does not fit a table of 2k buckets)."""
+def test_full_builds_find_exactly_the_pairs_within_the_radius(box):
+    """Forward halves plus their transpose give every pair closer than the radius, once
+    in each of its two rows, on a dense table (box 0.45) and a hashed one (clusters
+    30 m apart: the grid does not fit a table of 2k buckets)."""
     rng = np.random.default_rng(7)
     n, H = 3000, 0.1
     P = rng.uniform(0.0, box, (n, 3))
     if box > 1:  # clusters far apart, so that rows are not empty
         P = rng.uniform(0.0, 0.3, (n, 3)) + rng.integers(0, 100, (n, 1)) * box / 100
     live = np.flatnonzero(rng.random(n) < 0.8)
-    rows = {}
-    for how in ("_half", "_full"):
-        nb = NeighbourList(H, 0.0)
-        nb.update(P, live, force=True)  # sizes the rows
-        grid = grid_build(P, live, H, 1)
-        assert grid[2] == (box < 1)  # dense table or hashed
-        nb.cnt[:] = 0
-        getattr(nb, how)(grid, H)
-        rows[how] = [sorted(nb.nbr[i, :nb.cnt[i]].tolist()) for i in live]
-    assert rows["_half"] == rows["_full"]
-    assert sum(map(len, rows["_full"])) > 2 * len(live)
+    nb = NeighbourList(H, 0.0)
+    nb.update(P, live, force=True)
+    assert grid_build(P, live, H, 1)[2] == (box < 1)  # dense table or hashed
+    d2 = np.sum((P[live, None, :] - P[None, live, :]) ** 2, axis=2)
+    for a, i in enumerate(live):
+        row = nb.nbr[i, :nb.cnt[i]].tolist()
+        assert len(set(row)) == len(row)
+        assert set(row) == set(live[d2[a] < H * H].tolist()) - {i}
+    assert nb.cnt[live].sum() > 2 * len(live)

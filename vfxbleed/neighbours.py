@@ -10,7 +10,7 @@ Full builds count-sort the live particles into a grid of cells as wide as the se
 radius (a dense table when the particles' bounding box is small enough, hashed
 otherwise), copy their positions in cell order and scan the 27 cells around each
 particle as nine runs of consecutive entries, branch-free, one row per thread
-(:func:`_grid_rows`). Births and deaths do not rebuild: a dying particle is struck from
+(:func:`_forward_rows`, :func:`_transpose`). Births and deaths do not rebuild: a dying particle is struck from
 its neighbours' rows (its own row says which), a newborn's row is filled from the grid
 and it is appended to theirs. Emitters give a birth almost every substep, and a rebuild
 each time cost more than all the forces. Particles that moved too far get fresh rows the
@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from .numba_config import PARALLEL_MIN, jit, pjit, prange
+from .numba_config import jit, pjit, prange
 
 @pjit
 def count_within(P, live, nbr, cnt, H, out):
@@ -125,15 +125,18 @@ def grid_build(P, idx, C, pad):
 
 
 @pjit
-def _grid_rows(live, pos, cell, start, dims, free, R, nbr, cnt, need):
-    """Rows of every slot in ``live`` (the grid's slots in bucket order, from
-    :func:`grid_build` with cells R wide and one cell of padding): the slots closer than
-    R (m), from the 27 cells around, which are nine runs of three buckets. need[a]: the row length of live[a] (rows longer than nbr's width
-    are cut; the caller widens and repeats). Branch-free: every candidate is written at
-    the row's end and kept only if close enough, so a random mix of near and far
-    candidates costs no mispredicted branch."""
-    cap = nbr.shape[1]
-    last = cap - 1
+def _forward_rows(live, pos, cell, start, dims, free, R, nbr, cnt):
+    """First half of every row, one row per thread: for each slot in ``live`` (the grid's
+    slots in bucket order, from :func:`grid_build` with cells R wide and one cell of
+    padding), the slots closer than R (m) that it meets first. Of the nine lines of
+    three cells around a particle, a pair is met from the one whose offset to the
+    other's line is forward, (dy, dz) = (1, 0), (-1, 1), (0, 1) or (1, 1), or within the
+    same line from the one earlier in bucket order; :func:`_transpose` then adds each
+    pair to the other row. cnt[i]: the true count (rows longer than nbr's width are cut;
+    the caller widens and repeats). Branch-free: every candidate is written at the row's
+    end and kept only if close enough, so a random mix of near and far candidates costs
+    no mispredicted branch."""
+    last = nbr.shape[1] - 1
     mask = len(start) - 2
     R2 = R * R
     for a in prange(len(live)):
@@ -141,65 +144,12 @@ def _grid_rows(live, pos, cell, start, dims, free, R, nbr, cnt, need):
         xi, yi, zi = pos[a, 0], pos[a, 1], pos[a, 2]
         cx, cy, cz = cell[a, 0], cell[a, 1], cell[a, 2]
         c = 0
-        for oz in range(-1, 2):
-            for oy in range(-1, 2):
-                ny, nz = cy + oy, cz + oz
-                t = _cell_key(cx - 1, ny, nz, dims, mask)
-                if free:  # the three cells along x are one run of entries
-                    for e in range(start[t], start[t + 3]):
-                        dx = xi - pos[e, 0]
-                        dy = yi - pos[e, 1]
-                        dz = zi - pos[e, 2]
-                        nbr[i, min(c, last)] = live[e]
-                        c += 1 if dx * dx + dy * dy + dz * dz < R2 else 0
-                    continue
-                # hashed: the three buckets are still neighbours (unless the table wraps
-                # round), but may hold other cells too
-                for run in range(2):
-                    if t + 3 <= mask + 1:
-                        e0, e1 = (start[t], start[t + 3]) if run == 0 else (0, 0)
-                    elif run == 0:
-                        e0, e1 = start[t], start[mask + 1]
-                    else:
-                        e0, e1 = 0, start[(t + 3) & mask]
-                    for e in range(e0, e1):
-                        dx = xi - pos[e, 0]
-                        dy = yi - pos[e, 1]
-                        dz = zi - pos[e, 2]
-                        ok = (dx * dx + dy * dy + dz * dz < R2) & (cell[e, 1] == ny) \
-                            & (cell[e, 2] == nz) & (abs(cell[e, 0] - cx) <= 1)
-                        nbr[i, min(c, last)] = live[e]
-                        c += 1 if ok else 0
-        for f in range(min(c, cap)):  # the slot itself (at distance 0) is not its neighbour
-            if nbr[i, f] == i:
-                c -= 1
-                nbr[i, f] = nbr[i, min(c, last)]
-                break
-        cnt[i] = min(c, cap)
-        need[a] = c
-
-
-@jit
-def _half_rows(live, pos, cell, start, dims, free, R, nbr, cnt):
-    """The rows of :func:`_grid_rows` (same grid, same pairs) from half the scans, on one
-    thread: each pair is found once, by the particle whose offset to the other's line of
-    cells is forward, or within one line by the one earlier in bucket order, and written
-    into both rows. cnt (n,) must be zero for the slots ``live``; afterwards it holds the
-    true row lengths (rows longer than nbr's width are cut; the caller widens and
-    repeats)."""
-    last = nbr.shape[1] - 1
-    mask = len(start) - 2
-    R2 = R * R
-    for a in range(len(live)):
-        i = live[a]
-        xi, yi, zi = pos[a, 0], pos[a, 1], pos[a, 2]
-        cx, cy, cz = cell[a, 0], cell[a, 1], cell[a, 2]
         for line in range(5):  # own line, then (dy, dz) = (1, 0), (-1, 1), (0, 1), (1, 1)
             oy = 0 if line == 0 else (1 if line == 1 else line - 3)
             oz = 0 if line < 2 else 1
             ny, nz = cy + oy, cz + oz
             t = _cell_key(cx - 1, ny, nz, dims, mask)
-            for run in range(2):
+            for run in range(2):  # the three buckets, in two pieces where the table wraps
                 if t + 3 <= mask + 1:
                     e0, e1 = (start[t], start[t + 3]) if run == 0 else (0, 0)
                 elif run == 0:
@@ -213,14 +163,31 @@ def _half_rows(live, pos, cell, start, dims, free, R, nbr, cnt):
                     dy = yi - pos[e, 1]
                     dz = zi - pos[e, 2]
                     ok = dx * dx + dy * dy + dz * dz < R2
-                    if not free:  # another cell may share the bucket
+                    if not free:  # a hashed table: another cell may share the bucket
                         ok = ok & (cell[e, 1] == ny) & (cell[e, 2] == nz) \
                             & (abs(cell[e, 0] - cx) <= 1)
-                    j = live[e]
-                    nbr[i, min(cnt[i], last)] = j
-                    nbr[j, min(cnt[j], last)] = i
-                    cnt[i] += 1 if ok else 0
-                    cnt[j] += 1 if ok else 0
+                    nbr[i, min(c, last)] = live[e]
+                    c += 1 if ok else 0
+        cnt[i] = c
+
+
+@jit
+def _transpose(live, nbr, cnt, forward):
+    """Append every pair of the forward rows (forward[i] entries of row i, as
+    :func:`_forward_rows` left them) to the other particle's row, in bucket order.
+    Returns the longest row's true length."""
+    last = nbr.shape[1] - 1
+    for a in range(len(live)):
+        i = live[a]
+        for e in range(min(forward[i], last + 1)):
+            j = nbr[i, e]
+            nbr[j, min(cnt[j], last)] = i
+            cnt[j] += 1
+    longest = 0
+    for a in range(len(live)):
+        longest = max(longest, cnt[live[a]])
+        cnt[live[a]] = min(cnt[live[a]], last + 1)
+    return longest
 
 
 @jit
@@ -505,26 +472,17 @@ class NeighbourList:
         if len(live) == 0:
             return
         grid = grid_build(P, self.live, R, 1)
-        rows = self._half if len(live) < PARALLEL_MIN else self._full
-        longest = rows(grid, R)
+        longest = self._rows(grid, R)
         want = max(int(longest * 1.5), longest + 16)
         cap = self.nbr.shape[1]
         if longest > cap or (not exact and not want <= cap <= 2 * want):
             self.nbr = np.zeros((n, want), dtype=index)
-            rows(grid, R)
+            self._rows(grid, R)
 
-    def _full(self, grid, R: float) -> int:
-        """Rows by :func:`_grid_rows` (one per thread); returns the longest row's length."""
+    def _rows(self, grid, R: float) -> int:
+        """Every row from the grid (forward halves in parallel, then their transpose);
+        returns the longest row's length (rows longer than nbr's width are cut)."""
         _, dims, free, start, slots, pos, cell = grid
-        need = np.zeros(len(slots), dtype=np.int64)
-        _grid_rows(slots, pos, cell, start, dims, free, R, self.nbr, self.cnt, need)
-        return int(need.max())
-
-    def _half(self, grid, R: float) -> int:
-        """Rows by :func:`_half_rows` (half the scans, one thread); the longest's length."""
-        _, dims, free, start, slots, pos, cell = grid
-        self.cnt[slots] = 0
-        _half_rows(slots, pos, cell, start, dims, free, R, self.nbr, self.cnt)
-        longest = int(self.cnt[slots].max())
-        np.minimum(self.cnt, self.nbr.shape[1], out=self.cnt)
-        return longest
+        _forward_rows(slots, pos, cell, start, dims, free, R, self.nbr, self.cnt)
+        forward = self.cnt.copy()
+        return _transpose(slots, self.nbr, self.cnt, forward)

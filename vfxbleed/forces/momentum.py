@@ -35,11 +35,10 @@ def momentum_pass(P, v, rho, pr2, live, nbr, half, mass, H, kind, nu, alpha, c0,
     k = len(live)
     K = part.shape[0]
     vrel = np.zeros(K)
-    for a in prange(k):
-        for c in range(K):
+    for c in prange(K):  # one parallel region: each chunk clears its own sums first
+        for a in range(k):
             for d in range(3):
                 part[c, live[a], d] = 0.0
-    for c in prange(K):
         vmax = 0.0
         for a in range(c * k // K, (c + 1) * k // K):
             i = live[a]
@@ -82,7 +81,7 @@ def momentum_pass(P, v, rho, pr2, live, nbr, half, mass, H, kind, nu, alpha, c0,
             part[c, i, 1] += ay
             part[c, i, 2] += az
         vrel[c] = vmax
-    for a in prange(k):
+    for a in range(k):  # serial: cheaper than waking the pool a second time
         i = live[a]
         for d in range(3):
             s = 0.0

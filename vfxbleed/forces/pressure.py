@@ -61,10 +61,9 @@ def density_pass(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within, ha
     H2 = H * H
     k = len(live)
     K = part.shape[0]
-    for a in prange(k):
-        for c in range(K):
+    for c in prange(K):  # one parallel region: each chunk clears its own sums first
+        for a in range(k):
             part[c, live[a]] = 0.0
-    for c in prange(K):
         for a in range(c * k // K, (c + 1) * k // K):
             i = live[a]
             n_in, n_up = split_row(P, i, nbr, cnt[i], H2)
@@ -81,7 +80,7 @@ def density_pass(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within, ha
                 s += w
                 part[c, j] += w
             part[c, i] += s
-    for a in prange(k):
+    for a in range(k):  # serial: cheaper than waking the pool a second time
         i = live[a]
         s = w0
         for c in range(K):
