@@ -3,7 +3,7 @@
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
-DEB_PACKAGES := python3-venv python3-openvdb libosmesa6 libegl1 libgl1 libglu1-mesa blender
+DEB_PACKAGES := python3-venv python3-openvdb libosmesa6 libegl1 libgl1 libglu1-mesa libgomp1 blender
 STAMP := $(VENV)/.installed
 
 .PHONY: setup bake test test-fast clean

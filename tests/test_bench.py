@@ -11,7 +11,8 @@ from click.testing import CliRunner
 from cli.main import main
 from vfxbleed import bench
 
-MACHINE = {"cpu", "cores", "threads", "python", "numpy", "scipy", "numba", "vfxbleed"}
+MACHINE = {"cpu", "cores", "threads", "threading_layer", "python", "numpy", "scipy", "numba",
+           "vfxbleed"}
 
 
 def _rows(args):

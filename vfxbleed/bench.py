@@ -68,7 +68,7 @@ def machine() -> dict:
     import numba
     import scipy
 
-    from . import __version__
+    from . import __version__, numba_config  # noqa: F401 (sets the threading layer)
 
     cpu = platform.processor() or platform.machine()
     try:
@@ -80,7 +80,7 @@ def machine() -> dict:
     except OSError:
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "threads": numba.get_num_threads(),
-            "python": platform.python_version(), "numpy": np.__version__,
+            "threading_layer": numba.config.THREADING_LAYER, "python": platform.python_version(), "numpy": np.__version__,
             "scipy": scipy.__version__, "numba": numba.__version__, "vfxbleed": __version__}
 
 

@@ -18,12 +18,17 @@ anatomical aim point, so it lies exactly on the surface; its normal is the
 barycentric blend of the vertex normals there.
 
 The build is deterministic (no randomness) and cached per process; the cached
-arrays are read-only, and each call returns a fresh ``landmarks`` dict.
+arrays are read-only, and each call returns a fresh ``landmarks`` dict. The meshed body
+is also kept on disk (:func:`mesh_cache_dir`), keyed by the voxel size and this module's
+source, so a second bake skips the marching cubes and the trimesh clean-up (0.1 s).
 """
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -241,7 +246,65 @@ def _grid_sdf(origin: np.ndarray, shape: tuple[int, int, int], h: float) -> np.n
     return np.maximum(d, -y)
 
 
+def mesh_cache_dir() -> Path:
+    """Where the meshed body is kept between processes: ``$VFXBLEED_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/vfxbleed``, else ``~/.cache/vfxbleed``."""
+    if os.environ.get("VFXBLEED_CACHE_DIR"):
+        return Path(os.environ["VFXBLEED_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "vfxbleed"
+
+
+_MAGIC = b"VFXBODY1"  # then V and F (little-endian uint64), V x 3 float64, F x 3 int64
+
+
+def _mesh_cache_path(h: float) -> Path:
+    source = Path(__file__).read_bytes()  # any change to the body's definition: a new key
+    key = hashlib.sha256(source + repr(float(h)).encode()).hexdigest()[:16]
+    return mesh_cache_dir() / f"body-{key}.bin"
+
+
+def _read_mesh_cache(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """The cached (vertices, faces), or None if the file is missing or not a whole,
+    consistent cache (raw arrays behind a fixed header: nothing in it is executed)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    if len(data) < 24 or data[:8] != _MAGIC:
+        return None
+    nv, nf = (int(x) for x in np.frombuffer(data, "<u8", 2, 8))
+    if nv == 0 or nf == 0 or len(data) != 24 + 24 * (nv + nf):
+        return None
+    V = np.frombuffer(data, "<f8", 3 * nv, 24).reshape(nv, 3).astype(np.float64)
+    F = np.frombuffer(data, "<i8", 3 * nf, 24 + 24 * nv).reshape(nf, 3).astype(np.int64)
+    if not np.isfinite(V).all() or F.min() < 0 or F.max() >= nv:
+        return None
+    return V, F
+
+
 def _mesh_body(h: float = VOXEL) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_mesh_body_build`, read from the disk cache when it holds this build. A
+    cache that cannot be read (truncated, damaged) is rebuilt over; one that cannot be
+    written (read-only home) is skipped."""
+    path = _mesh_cache_path(h)
+    cached = _read_mesh_cache(path)
+    if cached is not None:
+        return cached
+    V, F = _mesh_body_build(h)
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        header = _MAGIC + np.array([len(V), len(F)], "<u8").tobytes()
+        tmp.write_bytes(header + V.astype("<f8").tobytes() + F.astype("<i8").tobytes())
+        os.replace(tmp, path)  # never a half-written cache under the final name
+    except OSError:
+        if tmp.parent.is_dir():
+            tmp.unlink(missing_ok=True)
+    return V, F
+
+
+def _mesh_body_build(h: float = VOXEL) -> tuple[np.ndarray, np.ndarray]:
     """Marching-cubes mesh of the body: vertices (V, 3) float64, faces (F, 3) int64."""
     import trimesh
     from skimage.measure import marching_cubes

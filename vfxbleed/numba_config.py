@@ -1,11 +1,15 @@
 """numba set-up shared by every compiled kernel.
 
-The threading layer is ``workqueue`` unless NUMBA_THREADING_LAYER says otherwise.
-Measured here: ``tbb`` ran a 3k-particle density pass in 0.6 ms against workqueue's
-1.0 ms, but its pool stalls interpreter shutdown (3 s after a short bake, over a minute
-after a test session), which costs more than it saves; OpenMP beside other libraries'
-bundled TBB made a 1k-particle step 80x slower. Kernels are compiled with
-``cache=True``, so only the first process after an install pays the 5-6 s compile.
+The threading layer is GNU OpenMP (``omp``) where libgomp is installed, else
+``workqueue``, unless NUMBA_THREADING_LAYER says otherwise. Measured here on the
+10k-particle dam break at two threads: ``omp`` 4.4-4.8 ms per step, ``workqueue``
+4.8-7.6 ms (its wake-up per parallel region varies with the machine's load), ``tbb``
+5.1 ms; with OpenVDB writing grids through its own TBB pool in the same process, 4.2
+against 6.4 ms. ``tbb`` also stalled interpreter shutdown (3 s after a short bake, over a
+minute after a test session). GNU OpenMP is not fork-safe: processes that run kernels
+in parallel must not fork and go on running kernels in the child (wedge workers are
+spawned, with one numba thread). Kernels are compiled with ``cache=True``, so only the
+first process after an install pays the 5-6 s compile.
 """
 from __future__ import annotations
 
@@ -15,8 +19,19 @@ import types
 
 import numba
 
+
+
+def _openmp() -> bool:
+    """True if numba's OpenMP pool loads (it needs the system's libgomp)."""
+    try:
+        import numba.np.ufunc.omppool  # noqa: F401
+    except (ImportError, OSError):
+        return False
+    return True
+
+
 if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
+    numba.config.THREADING_LAYER = "omp" if _openmp() else "workqueue"
 
 jit = numba.njit(cache=True, fastmath=False)
 prange = numba.prange
