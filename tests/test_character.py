@@ -231,37 +231,44 @@ def test_body_landmark_covers_the_whole_body(character):
     assert body.radius > max(lm.radius for n, lm in character.landmarks.items() if n != "body")
 
 
-def test_the_meshed_body_is_kept_on_disk_and_read_back_exactly(tmp_path, monkeypatch):
-    """A second process reads the body from the disk cache (no marching cubes), bit for
-    bit the mesh it built; a damaged cache file is rebuilt over; a cache directory that
-    cannot be created is skipped."""
+def test_the_built_body_is_kept_on_disk_and_read_back_exactly(tmp_path, monkeypatch):
+    """A second process reads the body and its landmarks from the disk cache (no marching
+    cubes, no ray casts), bit for bit what it built; a damaged cache file is rebuilt
+    over; a cache directory that cannot be created is skipped."""
     monkeypatch.setenv("VFXBLEED_CACHE_DIR", str(tmp_path / "cache"))
     h = 0.04  # coarse: a quick build
-    V, F = ch._mesh_body(h)
-    path = ch._mesh_cache_path(h)
+    build = ch._build.__wrapped__  # past the per-process cache
+
+    def same(a, b):
+        assert a.vertices.tobytes() == b.vertices.tobytes()
+        assert a.faces.tobytes() == b.faces.tobytes()
+        assert list(a.landmarks) == list(b.landmarks)
+        for name, lm in a.landmarks.items():
+            other = b.landmarks[name]
+            assert (lm.point.tobytes(), lm.normal.tobytes(), lm.tangent.tobytes(), lm.radius,
+                    lm.description) == (other.point.tobytes(), other.normal.tobytes(),
+                                        other.tangent.tobytes(), other.radius,
+                                        other.description)
+
+    built = build(h)
+    path = ch._cache_path(h)
     assert path.is_file() and not list(path.parent.glob("*.tmp"))
 
     def no_build(h):
         raise AssertionError("built again instead of read from the cache")
 
     with monkeypatch.context() as m:
-        m.setattr(ch, "_mesh_body_build", no_build)
-        V2, F2 = ch._mesh_body(h)
-    assert V2.tobytes() == V.tobytes() and F2.tobytes() == F.tobytes()
+        m.setattr(ch, "_mesh_body", no_build)
+        same(build(h), built)
 
-    path.write_bytes(path.read_bytes()[:100])  # truncated
-    V3, F3 = ch._mesh_body(h)
-    assert V3.tobytes() == V.tobytes() and F3.tobytes() == F.tobytes()
-    V5, F5 = ch._read_mesh_cache(path)  # and the cache is whole again
-    assert F5.tobytes() == F.tobytes()
-    flipped = bytearray(path.read_bytes())
-    flipped[-8:] = np.array([10 ** 9], "<i8").tobytes()  # a face index past the vertices
-    path.write_bytes(bytes(flipped))
-    assert ch._read_mesh_cache(path) is None
-    assert ch._mesh_body(h)[1].tobytes() == F.tobytes()
+    data = path.read_bytes()
+    for damaged in (data[:100], data[:-8], data[:8] + b"x" * (len(data) - 8)):
+        path.write_bytes(damaged)
+        assert ch._read_cache(path) is None or "landmarks" not in ch._read_cache(path)
+        same(build(h), built)  # rebuilt ...
+        assert path.read_bytes() == data  # ... and the cache is whole again
 
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     monkeypatch.setenv("VFXBLEED_CACHE_DIR", str(blocker / "cache"))
-    V4, F4 = ch._mesh_body(h)
-    assert V4.tobytes() == V.tobytes()
+    same(build(h), built)

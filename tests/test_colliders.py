@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 import trimesh
 
+from vfxbleed.character import builtin_character
 from vfxbleed.colliders.base import SurfaceQuery
 from vfxbleed.colliders.box import BoxContainer
-from vfxbleed.colliders.mesh import MeshCollider
+from vfxbleed.colliders.mesh import MeshCollider, topology
 from vfxbleed.colliders.plane import GroundPlane
 from vfxbleed.colliders.response import respond
 from vfxbleed.errors import InputError, MeshError
@@ -399,3 +400,30 @@ def test_response_rejects_bad_parameters():
     for kw in bad:
         with pytest.raises(ValueError):
             respond(np.zeros((1, 3)), np.zeros((1, 3)), q, **kw)
+
+
+def _topology_cases():
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    V, F = sphere.vertices, sphere.faces
+    flipped = F.copy()
+    flipped[:5] = flipped[:5, ::-1]
+    two = np.concatenate([F, F + len(V)])
+    return {
+        "closed sphere": (V, F),
+        "open (10 faces removed)": (V, F[10:]),
+        "a flipped patch": (V, flipped),
+        "two spheres": (np.concatenate([V, V + 3.0]), two),
+        "an unused vertex": (np.concatenate([V, [[9.0, 9.0, 9.0]]]), F),
+        "a non-manifold edge": (np.concatenate([V, [[0.0, 0.0, 5.0]]]),
+                                np.concatenate([F, [[F[0, 0], F[0, 1], len(V)]]])),
+        "the built-in body": (builtin_character().vertices, builtin_character().faces),
+    }
+
+
+@pytest.mark.parametrize("case", list(_topology_cases()))
+def test_topology_agrees_with_trimesh(case):
+    """The collider's own edge test (no trimesh at bake time) gives trimesh's answers:
+    watertight, winding consistent, number of vertex groups."""
+    V, F = _topology_cases()[case]
+    t = trimesh.Trimesh(vertices=V, faces=F, process=False)
+    assert topology(F, len(V)) == (t.is_watertight, t.is_winding_consistent, t.body_count)

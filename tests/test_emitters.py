@@ -59,9 +59,16 @@ def test_bind_weights_sum_to_one_and_reproduce_the_snapped_points(mesh_and_point
     assert b.face.dtype == np.int64 and b.bary.shape == (len(points), 3)
     assert np.all(b.bary >= 0.0)
     np.testing.assert_allclose(b.bary.sum(axis=1), 1.0, atol=1e-12)
-    snapped, _, _ = trimesh.proximity.closest_point(mesh, points)
     P, n = surface_points(mesh.vertices, mesh.faces, b)
-    assert np.max(np.linalg.norm(P - snapped, axis=1)) < 1e-9
+    # against trimesh's closest points: never farther; most the same point, and where not
+    # (7 of 200 on the body) trimesh's is farther (e.g. 3.3216 against 3.3205 mm: its
+    # candidate faces missed the closest one)
+    snapped, trimesh_distance, _ = trimesh.proximity.closest_point(mesh, points)
+    ours = np.linalg.norm(P - points, axis=1)
+    assert np.all(ours <= trimesh_distance + 1e-12)
+    same = np.linalg.norm(P - snapped, axis=1) < 1e-7
+    assert same.mean() > 0.95
+    assert np.all(ours[~same] < trimesh_distance[~same] - 1e-8)
     np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
     np.testing.assert_allclose(np.einsum("ij,ij->i", n, mesh.face_normals[b.face]), 1.0, atol=1e-9)
 

@@ -126,7 +126,7 @@ def report_scene(methods: tuple[str, ...], emitters: int, triangles: int, seed: 
 
     params = report_params(methods)
     character = report_character(triangles)
-    mesh = character.trimesh()
+    mesh = character.surface()
     spacing = 2.0 * REPORT_RADIUS
     centre, _, tangent = wound_centre(character, mesh, params, _placement(), "forearm_left")
     half = 0.5 * (emitters + 1) * spacing * tangent

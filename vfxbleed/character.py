@@ -19,13 +19,15 @@ barycentric blend of the vertex normals there.
 
 The build is deterministic (no randomness) and cached per process; the cached
 arrays are read-only, and each call returns a fresh ``landmarks`` dict. The meshed body
-is also kept on disk (:func:`mesh_cache_dir`), keyed by the voxel size and this module's
-source, so a second bake skips the marching cubes and the trimesh clean-up (0.1 s).
+and its landmarks are also kept on disk (:func:`mesh_cache_dir`), keyed by the voxel size
+and this module's source, so a second process skips the marching cubes, the trimesh
+clean-up and the ray casts (0.15 s).
 """
 from __future__ import annotations
 
 import functools
 import hashlib
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -255,56 +257,54 @@ def mesh_cache_dir() -> Path:
     return Path(base) / "vfxbleed"
 
 
-_MAGIC = b"VFXBODY1"  # then V and F (little-endian uint64), V x 3 float64, F x 3 int64
+_MAGIC = b"VFXBODY2"  # then the header's length (uint64), a JSON header, the raw arrays
 
 
-def _mesh_cache_path(h: float) -> Path:
+def _cache_path(h: float) -> Path:
     source = Path(__file__).read_bytes()  # any change to the body's definition: a new key
     key = hashlib.sha256(source + repr(float(h)).encode()).hexdigest()[:16]
     return mesh_cache_dir() / f"body-{key}.bin"
 
 
-def _read_mesh_cache(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
-    """The cached (vertices, faces), or None if the file is missing or not a whole,
-    consistent cache (raw arrays behind a fixed header: nothing in it is executed)."""
+def _read_cache(path: Path) -> dict | None:
+    """The cached arrays by name, or None if the file is missing or not a whole cache
+    (raw little-endian float64/int64 arrays behind a JSON header: nothing in it runs)."""
     try:
         data = path.read_bytes()
-    except OSError:
+        if data[:8] != _MAGIC:
+            return None
+        size = int(np.frombuffer(data, "<u8", 1, 8)[0])
+        header = json.loads(data[16:16 + size].decode())
+        out, at = {}, 16 + size
+        for name, dtype, shape in header:
+            if dtype not in ("<f8", "<i8"):
+                return None
+            count = int(np.prod(shape))
+            out[name] = np.frombuffer(data, dtype, count, at).reshape(shape).copy()
+            at += 8 * count
+        return out if at == len(data) else None
+    except (OSError, ValueError, TypeError, UnicodeDecodeError):
         return None
-    if len(data) < 24 or data[:8] != _MAGIC:
-        return None
-    nv, nf = (int(x) for x in np.frombuffer(data, "<u8", 2, 8))
-    if nv == 0 or nf == 0 or len(data) != 24 + 24 * (nv + nf):
-        return None
-    V = np.frombuffer(data, "<f8", 3 * nv, 24).reshape(nv, 3).astype(np.float64)
-    F = np.frombuffer(data, "<i8", 3 * nf, 24 + 24 * nv).reshape(nf, 3).astype(np.int64)
-    if not np.isfinite(V).all() or F.min() < 0 or F.max() >= nv:
-        return None
-    return V, F
 
 
-def _mesh_body(h: float = VOXEL) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_mesh_body_build`, read from the disk cache when it holds this build. A
-    cache that cannot be read (truncated, damaged) is rebuilt over; one that cannot be
-    written (read-only home) is skipped."""
-    path = _mesh_cache_path(h)
-    cached = _read_mesh_cache(path)
-    if cached is not None:
-        return cached
-    V, F = _mesh_body_build(h)
+def _write_cache(path: Path, arrays: dict) -> None:
+    """Write ``arrays`` ({name: float64 or int64 array}) under a temporary name and rename
+    it over ``path``; a cache that cannot be written (read-only home) is skipped."""
+    items = [(k, np.ascontiguousarray(v, "<f8" if v.dtype.kind == "f" else "<i8"))
+             for k, v in arrays.items()]
+    header = json.dumps([[k, v.dtype.str, list(v.shape)] for k, v in items]).encode()
     tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        header = _MAGIC + np.array([len(V), len(F)], "<u8").tobytes()
-        tmp.write_bytes(header + V.astype("<f8").tobytes() + F.astype("<i8").tobytes())
+        tmp.write_bytes(_MAGIC + np.array([len(header)], "<u8").tobytes() + header
+                        + b"".join(v.tobytes() for _, v in items))
         os.replace(tmp, path)  # never a half-written cache under the final name
     except OSError:
         if tmp.parent.is_dir():
             tmp.unlink(missing_ok=True)
-    return V, F
 
 
-def _mesh_body_build(h: float = VOXEL) -> tuple[np.ndarray, np.ndarray]:
+def _mesh_body(h: float = VOXEL) -> tuple[np.ndarray, np.ndarray]:
     """Marching-cubes mesh of the body: vertices (V, 3) float64, faces (F, 3) int64."""
     import trimesh
     from skimage.measure import marching_cubes
@@ -410,8 +410,40 @@ def _landmark_specs(top: float) -> dict:
 
 @functools.lru_cache(maxsize=4)
 def _build(voxel: float = VOXEL) -> Character:
-    """Mesh and landmarks at one resolution, built once; every array is read-only."""
-    vertices, faces = _mesh_body(voxel)
+    """Mesh and landmarks at one resolution, built once (and kept on disk, see the module
+    docstring); every array is read-only."""
+    path = _cache_path(voxel)
+    cached = _read_cache(path)
+    names = None
+    if cached is not None and {"vertices", "faces", "landmarks"} <= set(cached):
+        V, F, L = cached["vertices"], cached["faces"], cached["landmarks"]
+        if (V.ndim == 2 and V.shape[1:] == (3,) and len(V) and np.isfinite(V).all()
+                and F.ndim == 2 and F.shape[1:] == (3,) and len(F) and F.min() >= 0
+                and F.max() < len(V)):
+            names = list(_landmark_specs(float(V[:, 1].max()) + 0.1)) + ["body"]
+            if L.shape != (len(names), 10) or not np.isfinite(L).all():
+                names = None
+    if names is None:  # missing or damaged: build, and write it over
+        V, F = _mesh_body(voxel)
+        landmarks = _landmarks(V, F)
+        names = list(landmarks)
+        L = np.array([np.concatenate([lm.point, lm.normal, lm.tangent, [lm.radius]])
+                      for lm in landmarks.values()])
+        _write_cache(path, {"vertices": V, "faces": F, "landmarks": L})
+    texts = {k: v[4] for k, v in _landmark_specs(float(V[:, 1].max()) + 0.1).items()}
+    texts["body"] = BODY_TEXT
+    landmarks = {name: Landmark(row[0:3].copy(), row[3:6].copy(), row[6:9].copy(),
+                                float(row[9]), texts[name]) for name, row in zip(names, L)}
+    for arr in [V, F] + [a for lm in landmarks.values() for a in (lm.point, lm.normal, lm.tangent)]:
+        arr.setflags(write=False)
+    return Character(vertices=V, faces=F, landmarks=landmarks)
+
+
+BODY_TEXT = "Whole body: front of the torso at the centroid's height; radius reaches every vertex"
+
+
+def _landmarks(vertices: np.ndarray, faces: np.ndarray) -> dict:
+    """Every landmark of the meshed body, by ray casts onto it (module docstring)."""
     vn = _vertex_normals(vertices, faces)
     top = float(vertices[:, 1].max()) + 0.1
     landmarks = {}
@@ -431,8 +463,6 @@ def _build(voxel: float = VOXEL) -> Character:
         normal,
         _unit(np.array([1.0, 0.0, 0.0]) - normal[0] * normal),
         float(np.linalg.norm(vertices - point, axis=1).max()),
-        "Whole body: front of the torso at the centroid's height; radius reaches every vertex",
+        BODY_TEXT,
     )
-    for arr in [vertices, faces] + [a for lm in landmarks.values() for a in (lm.point, lm.normal, lm.tangent)]:
-        arr.setflags(write=False)
-    return Character(vertices=vertices, faces=faces, landmarks=landmarks)
+    return landmarks

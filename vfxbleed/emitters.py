@@ -3,7 +3,9 @@
 An emitter is stored as a triangle index and barycentric weights, so it follows the
 surface when the mesh deforms; its spawn position is re-evaluated on the current mesh:
 surface point + normal x (particle radius + offset). Set-up queries (snapping a world
-point, ray picks) use trimesh; per-substep work is array arithmetic.
+point, binding, projecting a cut, ray picks) run on warp's BVH (:class:`Surface`), so a
+bake on the built-in character never imports trimesh (0.35 s) nor builds its rtree
+(0.07 s); per-substep work is array arithmetic.
 
 Every emitter owns ``particles_per_emitter`` particle slots. ``steady`` spawning
 staggers their first births by interval = lifetime / particles_per_emitter, so the
@@ -12,10 +14,10 @@ its emitter at once, with a new id.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from .errors import InputError
 
@@ -35,37 +37,170 @@ class EmitterBinding:
         return len(self.face)
 
 
-def bind(mesh: trimesh.Trimesh, points: np.ndarray) -> EmitterBinding:
+def closest_on_triangles(tri: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point on each triangle tri (k, 3, 3) to each point p (k, 3), in float64,
+    and its barycentric weights (k, 3) (Ericson, Real-Time Collision Detection 5.1.5:
+    the Voronoi region of a vertex, an edge or the face). Degenerate triangles give one
+    of their corners or edge points."""
+    tri = np.asarray(tri, np.float64)
+    p = np.asarray(p, np.float64)
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    ab, ac, ap = b - a, c - a, p - a
+    dot = lambda x, y: np.einsum("ij,ij->i", x, y)  # noqa: E731
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp, cp = p - b, p - c
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    k = len(p)
+    bary = np.zeros((k, 3))
+    done = np.zeros(k, dtype=bool)
+
+    def put(mask, u, v, w):
+        m = mask & ~done
+        bary[m] = np.stack([u, v, w], axis=1)[m]
+        done[m] = True
+
+    one, zero = np.ones(k), np.zeros(k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        put((d1 <= 0) & (d2 <= 0), one, zero, zero)                      # vertex a
+        put((d3 >= 0) & (d4 <= d3), zero, one, zero)                     # vertex b
+        t = d1 / (d1 - d3)
+        put((vc <= 0) & (d1 >= 0) & (d3 <= 0), 1 - t, t, zero)           # edge ab
+        put((d6 >= 0) & (d5 <= d6), zero, zero, one)                     # vertex c
+        t = d2 / (d2 - d6)
+        put((vb <= 0) & (d2 >= 0) & (d6 <= 0), 1 - t, zero, t)           # edge ac
+        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        put((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), zero, 1 - t, t)  # edge bc
+        den = va + vb + vc
+        v, w = vb / den, vc / den
+        put(np.ones(k, dtype=bool), 1 - v - w, v, w)                     # the face
+    bary = np.nan_to_num(bary)
+    return np.einsum("ek,ekj->ej", bary, tri), bary
+
+
+class Surface:
+    """A triangle mesh for set-up queries: closest points and ray picks on warp's BVH
+    (a :class:`~vfxbleed.colliders.mesh.MeshCollider`, float32 inside: positions within
+    ~1e-7 of the mesh size), triangles, unit face normals and face areas as float64
+    arrays.
+
+    vertices : (V, 3) float m; faces : (F, 3) int; ``collider``: the MeshCollider the
+    queries run on (a static scene's character collider can be this one)
+    """
+
+    def __init__(self, vertices, faces, name: str = "mesh"):
+        from .colliders.mesh import MeshCollider
+
+        self.collider = MeshCollider(vertices, faces, name=name)
+        self.vertices, self.faces = self.collider.vertices, self.collider.faces
+
+    @functools.cached_property
+    def _vertex_faces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(start (V+1,), faces): the faces around vertex v are faces[start[v]:start[v+1]]."""
+        order = np.argsort(self.faces.ravel(), kind="stable")
+        start = np.searchsorted(self.faces.ravel()[order], np.arange(len(self.vertices) + 1))
+        return start, order // 3
+
+    def _around(self, face: np.ndarray) -> np.ndarray:
+        """(k, m) int64: each of the faces ``face`` (k,) and those sharing a vertex with it,
+        -1 padded."""
+        start, faces = self._vertex_faces
+        lists = [np.unique(np.concatenate([faces[start[v]:start[v + 1]] for v in self.faces[f]]))
+                 for f in face]
+        out = np.full((len(face), max(map(len, lists), default=1)), -1, dtype=np.int64)
+        for i, x in enumerate(lists):
+            out[i, :len(x)] = x
+        return out
+
+    @functools.cached_property
+    def triangles(self) -> np.ndarray:
+        """(F, 3, 3) float64 corners of every face."""
+        return self.vertices[self.faces]
+
+    @functools.cached_property
+    def _cross(self) -> np.ndarray:
+        t = self.triangles
+        return np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+
+    @functools.cached_property
+    def face_normals(self) -> np.ndarray:
+        """(F, 3) unit normals (counter-clockwise winding); zero for degenerate faces."""
+        length = np.linalg.norm(self._cross, axis=1, keepdims=True)
+        return np.divide(self._cross, length, out=np.zeros_like(self._cross), where=length > 0)
+
+    @functools.cached_property
+    def area_faces(self) -> np.ndarray:
+        """(F,) float64 face areas (m^2)."""
+        return 0.5 * np.linalg.norm(self._cross, axis=1)
+
+    def closest_point(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Closest surface point (k, 3), its distance (k,) and face (k,) int64 for points
+        (k, 3), as ``trimesh.proximity.closest_point`` answers; also the barycentric
+        weights (k, 3) of the face's vertices."""
+        P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        face = self.collider.closest_face(P)[0]
+        # warp searches in float32; the answer is redone in float64 on its face and the
+        # faces around it (a near-tie in float32 can pick a neighbour of the closest)
+        cand = self._around(face)                                  # (k, m), -1 = none
+        valid = cand >= 0
+        cand = np.where(valid, cand, face[:, None])
+        k, m = cand.shape
+        pts, bary = closest_on_triangles(self.triangles[cand.ravel()], np.repeat(P, m, axis=0))
+        d2 = np.sum((pts - np.repeat(P, m, axis=0)) ** 2, axis=1).reshape(k, m)
+        best = np.argmin(d2, axis=1)
+        row = np.arange(k) * m + best
+        face = cand[np.arange(k), best].astype(np.int64)
+        closest = pts[row]
+        return closest, np.sqrt(d2[np.arange(k), best]), face, bary[row]
+
+    def first_hit(self, origin: np.ndarray, direction: np.ndarray) -> np.ndarray | None:
+        """First point (3,) a ray from ``origin`` along ``direction`` meets (either side
+        of a face), or None."""
+        o = np.asarray(origin, np.float64).reshape(3)
+        d = np.asarray(direction, np.float64).reshape(3)
+        hit, face, bary, _ = self.collider.raycast(o[None], d[None])
+        if not hit[0]:
+            return None
+        # warp finds the face in float32; the hit is redone in float64 on its plane
+        a, n = self.triangles[face[0], 0], self._cross[face[0]]
+        if abs(d @ n) > 1e-12 * np.linalg.norm(d) * np.linalg.norm(n):
+            return o + ((a - o) @ n) / (d @ n) * d
+        return bary[0] @ self.triangles[face[0]]  # grazing the face: warp's point
+
+
+def surface(mesh) -> Surface:
+    """``mesh`` as a :class:`Surface`: itself, or built from anything with ``vertices``
+    and ``faces`` (a ``trimesh.Trimesh``, a character)."""
+    return mesh if isinstance(mesh, Surface) else Surface(mesh.vertices, mesh.faces)
+
+
+def bind(mesh, points: np.ndarray) -> EmitterBinding:
     """Bind world points (E, 3) to their closest surface points (triangle + barycentric)."""
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    closest, _, face = trimesh.proximity.closest_point(mesh, points)
-    tri = mesh.triangles[face]
-    bary = trimesh.triangles.points_to_barycentric(tri, closest)
-    bary = np.clip(bary, 0.0, 1.0)
-    bary /= bary.sum(axis=1, keepdims=True)
+    _, _, face, bary = surface(mesh).closest_point(points)
     return EmitterBinding(face=np.asarray(face, dtype=np.int64), bary=bary)
 
 
-def snap(mesh: trimesh.Trimesh, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def snap(mesh, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closest surface point (3,) and its face normal (3,) to a world point (3,)."""
-    closest, _, face = trimesh.proximity.closest_point(mesh, np.asarray(point, float).reshape(1, 3))
+    mesh = surface(mesh)
+    closest, _, face, _ = mesh.closest_point(point)
     return closest[0], mesh.face_normals[face[0]]
 
 
-def ray_pick(mesh: trimesh.Trimesh, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
+def ray_pick(mesh, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """First hit (3,) of a ray on the mesh: the offline form of a mouse pick."""
-    origin = np.asarray(origin, float).reshape(1, 3)
-    direction = np.asarray(direction, float).reshape(1, 3)
+    origin = np.asarray(origin, float).reshape(3)
+    direction = np.asarray(direction, float).reshape(3)
     norm = np.linalg.norm(direction)
     if not np.isfinite(norm) or norm == 0:
-        raise InputError(f"--ray: direction {direction[0].tolist()} must be non-zero")
+        raise InputError(f"--ray: direction {direction.tolist()} must be non-zero")
     direction = direction / norm
-    locations, _, _ = mesh.ray.intersects_location(origin, direction, multiple_hits=True)
-    if len(locations) == 0:
-        raise InputError(f"--ray: the ray from {origin[0].tolist()} along "
-                         f"{direction[0].round(4).tolist()} does not hit the mesh")
-    dist = (locations - origin) @ direction[0]
-    return locations[np.argmin(dist)]
+    hit = surface(mesh).first_hit(origin, direction)
+    if hit is None:
+        raise InputError(f"--ray: the ray from {origin.tolist()} along "
+                         f"{direction.round(4).tolist()} does not hit the mesh")
+    return hit
 
 
 def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
@@ -81,15 +216,16 @@ def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.stack([np.interp(t, s, points[:, k]) for k in range(3)], axis=1)
 
 
-def cut_points(mesh: trimesh.Trimesh, polyline: np.ndarray, spacing: float) -> np.ndarray:
+def cut_points(mesh, polyline: np.ndarray, spacing: float) -> np.ndarray:
     """A cut: the polyline projected onto the surface and resampled at ``spacing``.
 
     Projection, resampling, projection again: resampling the projected curve keeps the
     emitters about ``spacing`` apart along the skin, not along the chord.
     """
-    projected, _, _ = trimesh.proximity.closest_point(mesh, np.asarray(polyline, float).reshape(-1, 3))
+    mesh = surface(mesh)
+    projected = mesh.closest_point(np.asarray(polyline, float).reshape(-1, 3))[0]
     dense = resample_polyline(projected, spacing / 4.0)
-    dense, _, _ = trimesh.proximity.closest_point(mesh, dense)
+    dense = mesh.closest_point(dense)[0]
     return resample_polyline(dense, spacing)
 
 

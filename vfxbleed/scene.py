@@ -11,12 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from .colliders.box import box_walls
 from .colliders.mesh import MeshCollider
 from .colliders.plane import GroundPlane
-from .emitters import EmitterBinding, bind, cut_points, ray_pick, snap
+from .emitters import EmitterBinding, Surface, bind, cut_points, ray_pick, snap
 from .spawning import make_schedule
 from .spawning.disk_offset import tangent_frame
 from .errors import InputError, PresetError
@@ -43,8 +42,15 @@ class Character:
     face_groups: dict = None
     animation: object = None  # an vfxbleed.animation.Animation, or None: static
 
-    def trimesh(self) -> trimesh.Trimesh:
+    def trimesh(self):
+        """The mesh as a new ``trimesh.Trimesh`` (unprocessed: the file's vertex order)."""
+        import trimesh
+
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+    def surface(self) -> Surface:
+        """The mesh for set-up queries (closest points, ray picks) on warp's BVH."""
+        return Surface(self.vertices, self.faces, name=self.name)
 
 
 def is_sequence(mesh_path: str) -> bool:
@@ -122,7 +128,7 @@ def _posed(character: Character, animation, time_offset: float) -> Character:
                                animation=animation)
 
 
-def wound_centre(character: Character, mesh: trimesh.Trimesh, params: BakeParams,
+def wound_centre(character: Character, mesh: Surface, params: BakeParams,
                  placement: Placement, landmark: str | None = None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centre point (3,), normal (3,) and cut direction (3,) of the wound (at ``landmark``,
@@ -163,14 +169,14 @@ def wound_landmarks(params: BakeParams, placement: Placement) -> list[str | None
     return [params.wound.landmark, *params.wound.landmarks]
 
 
-def emitter_points(character: Character, mesh: trimesh.Trimesh, params: BakeParams,
+def emitter_points(character: Character, mesh: Surface, params: BakeParams,
                    placement: Placement) -> np.ndarray:
     """World points (E, 3) of the wound's emitters, on the surface, at every landmark."""
     return np.concatenate([_layout(character, mesh, params, placement, name)
                            for name in wound_landmarks(params, placement)])
 
 
-def _layout(character: Character, mesh: trimesh.Trimesh, params: BakeParams,
+def _layout(character: Character, mesh: Surface, params: BakeParams,
             placement: Placement, landmark: str | None) -> np.ndarray:
     """Emitter points of one copy of the wound."""
     w = params.wound
@@ -188,13 +194,12 @@ def _layout(character: Character, mesh: trimesh.Trimesh, params: BakeParams,
         angle = 2.0 * np.pi * np.arange(w.emitters) / w.emitters
         ring = centre + w.ring_radius * params.solver.particle_radius * (
             np.cos(angle)[:, None] * t1 + np.sin(angle)[:, None] * t2)
-        closest, _, _ = trimesh.proximity.closest_point(mesh, ring)
-        return closest
+        return mesh.closest_point(ring)[0]
     half = 0.5 * w.length * tangent
     return cut_points(mesh, np.stack([centre - half, centre + half]), spacing)
 
 
-def area_binding(character: Character, mesh: trimesh.Trimesh, params: BakeParams,
+def area_binding(character: Character, mesh: Surface, params: BakeParams,
                  placement: Placement, rng: np.random.Generator) -> EmitterBinding:
     """Emitters spread uniformly by area (Xu et al. 2013's per-triangle sampling) over a
     named face group of the mesh file or the surface inside a sphere around the wound
@@ -211,6 +216,8 @@ def area_binding(character: Character, mesh: trimesh.Trimesh, params: BakeParams
                               f"no such group in {character.name}; groups are {known}")
         faces = np.asarray(groups[w.group], dtype=np.int64)
     else:
+        from trimesh import triangles  # vectorised point-triangle distances
+
         tri = mesh.triangles
         near = np.zeros(len(tri), dtype=bool)
         for name in wound_landmarks(params, placement):
@@ -221,7 +228,7 @@ def area_binding(character: Character, mesh: trimesh.Trimesh, params: BakeParams
             if radius == 0.0:
                 raise PresetError(params.source, "wound.region_radius", radius,
                                   "an area wound placed with --at/--ray needs a region radius > 0")
-            closest = trimesh.triangles.closest_point(tri, np.broadcast_to(centre, (len(tri), 3)))
+            closest = triangles.closest_point(tri, np.broadcast_to(centre, (len(tri), 3)))
             near |= np.linalg.norm(closest - centre, axis=1) <= radius
             spheres.append((centre, radius))
         faces = np.flatnonzero(near)  # never empty: the centre is on the surface
@@ -262,7 +269,7 @@ def build_scene(params: BakeParams, character: Character, placement: Placement =
     """Colliders, emitter bindings and spawn schedule for a bake (seeded)."""
     from .solver import Scene
 
-    mesh = character.trimesh()
+    mesh = character.surface()
     rng = np.random.default_rng([seed, 1])  # set-up stream; the solver draws from [seed, 0]
     if params.wound.kind == "area":
         binding = area_binding(character, mesh, params, placement, rng)
@@ -274,14 +281,16 @@ def build_scene(params: BakeParams, character: Character, placement: Placement =
                           "shorten the wound")
     schedule = make_schedule(params.spawn, len(binding), params.wound.particles_per_emitter,
                              params.wound.lifetime, rng)
-    colliders = make_colliders(params, character)
+    colliders = make_colliders(params, character, mesh.collider)
     return Scene(params=params, colliders=colliders, vertices=character.vertices,
                  faces=character.faces, binding=binding, schedule=schedule,
                  adhesive=[len(colliders) - 1])
 
 
-def make_colliders(params: BakeParams, character: Character | None) -> list:
-    """Ground plane and container box as the preset asks, plus the character mesh."""
+def make_colliders(params: BakeParams, character: Character | None,
+                   collider: MeshCollider | None = None) -> list:
+    """Ground plane and container box as the preset asks, plus the character mesh (a
+    static one as ``collider``, when given: the set-up queries' own)."""
     c = params.collision
     out = []
     if c.ground:
@@ -297,5 +306,6 @@ def make_colliders(params: BakeParams, character: Character | None) -> list:
         out.append(AnimatedMeshCollider(character.animation, params.solver.fps, name=character.name,
                                         time_offset=params.animation.time_offset))
     elif character is not None:
-        out.append(MeshCollider(character.vertices, character.faces, name=character.name))
+        out.append(collider or MeshCollider(character.vertices, character.faces,
+                                            name=character.name))
     return out

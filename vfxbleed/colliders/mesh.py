@@ -19,11 +19,11 @@ arrays returned here are (u, v, 1 - u - v), the weights of the face's vertices i
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 import warp as wp
 
 from vfxbleed.colliders.base import SurfaceQuery
 from vfxbleed.io.mesh import validate_mesh
+from vfxbleed.numba_config import jit
 
 # Largest search radius handed to warp. Warp squares max_dist in float32, so it must
 # stay below sqrt(3.4e38) ~ 1.8e19; 1e18 m is "unbounded" for any scene.
@@ -198,6 +198,45 @@ def _as_points(points, what: str) -> np.ndarray:
     return P
 
 
+@jit
+def _components(n, a, b):
+    """Connected components of n nodes joined by the edges (a[k], b[k]) (union-find)."""
+    parent = np.arange(n)
+    for k in range(len(a)):
+        x, y = a[k], b[k]
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        while parent[y] != y:
+            parent[y] = parent[parent[y]]
+            y = parent[y]
+        if x != y:
+            parent[max(x, y)] = min(x, y)
+    count = 0
+    for i in range(n):
+        count += 1 if parent[i] == i else 0
+    return count
+
+
+def topology(faces: np.ndarray, n_vertices: int) -> tuple[bool, bool, int]:
+    """(watertight, winding consistent, bodies) of a triangle mesh, as trimesh defines
+    them: every edge in exactly two faces; every shared edge used once in each
+    direction; connected groups of vertices (an unused vertex is a group of its own).
+    Numpy and a compiled union-find, so a bake never imports trimesh for it."""
+    F = np.asarray(faces, dtype=np.int64)
+    edges = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.sort(edges, axis=1)
+    key = key[:, 0] * n_vertices + key[:, 1]
+    order = np.argsort(key, kind="stable")
+    _, first, count = np.unique(key[order], return_index=True, return_counts=True)
+    watertight = bool(len(edges) > 0 and (count == 2).all())
+    pairs = first[count == 2]
+    e1, e2 = edges[order[pairs]], edges[order[pairs + 1]]
+    winding = bool((e1[:, 1] == e2[:, 0]).all())
+    bodies = int(_components(n_vertices, edges[:, 0], edges[:, 1]))
+    return watertight, winding, bodies
+
+
 def _to_wp(a: np.ndarray) -> wp.array:
     return wp.array(np.ascontiguousarray(a, dtype=np.float32), dtype=wp.vec3, device="cpu")
 
@@ -210,8 +249,9 @@ class MeshCollider:
     name : str, used in error messages
 
     Attributes: ``name``, ``faces`` (F, 3) int64, ``vertices`` (V, 3) float64 (current
-    pose), ``vertex_velocities`` (V, 3) float64 m/s, ``watertight`` bool (trimesh's edge
-    test), ``sign_method`` ("pseudonormal" or "winding_number", see module docstring).
+    pose), ``vertex_velocities`` (V, 3) float64 m/s, ``watertight`` bool (every edge in
+    two faces, :func:`topology`), ``sign_method`` ("pseudonormal" or "winding_number",
+    see module docstring).
 
     The sign assumes outward-wound faces (counter-clockwise seen from outside); an
     inside-out mesh gets every sign flipped, whichever method is used.
@@ -224,14 +264,14 @@ class MeshCollider:
         self.faces = F
         self.vertices = V.copy()
         self.vertex_velocities = np.zeros_like(V)
-        topo = trimesh.Trimesh(vertices=V, faces=F, process=False)
+        watertight, winding, bodies = topology(F, len(V))
         # Pseudonormal signs need ONE closed, consistently wound surface. Anything else
         # goes to the winding number: holes, unwelded seams, flipped patches, and also
         # several closed pieces (body + eyeballs, clothes): where they overlap, the
         # nearest triangle can be a hidden inner one, whose pseudonormal says "outside"
         # although the point is inside the union (winding numbers add up instead).
-        self.watertight = bool(topo.is_watertight)
-        closed_single = self.watertight and topo.is_winding_consistent and topo.body_count == 1
+        self.watertight = watertight
+        closed_single = watertight and winding and bodies == 1
         self.sign_method = "pseudonormal" if closed_single else "winding_number"
 
         self._wp_points = _to_wp(V)

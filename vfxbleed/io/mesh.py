@@ -14,7 +14,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from vfxbleed.errors import MeshError
 
@@ -134,6 +133,8 @@ def is_inside_out(vertices: np.ndarray, faces: np.ndarray) -> bool:
 
 def _flatten(loaded, source: str) -> trimesh.Trimesh:
     """One Trimesh from whatever trimesh.load returned; a Scene keeps its node transforms."""
+    import trimesh
+
     if isinstance(loaded, trimesh.Scene):
         if len(loaded.geometry) == 0:
             raise MeshError(f"{source}: mesh is empty (no geometry in the file)")
@@ -154,6 +155,8 @@ def _concatenate_scene(scene: trimesh.Scene, source: str) -> trimesh.Trimesh:
     """Concatenate a scene's meshes with their node transforms applied (glTF node
     matrices), recording which faces came from which node, geometry and material in
     ``metadata["face_groups"]`` ({name: (k,) int64 face indices}) for area wounds."""
+    import trimesh
+
     parts, groups, start = [], {}, 0
     for node in scene.graph.nodes_geometry:
         transform, name = scene.graph[node]
@@ -192,6 +195,8 @@ def load_mesh(path, scale: float = 1.0) -> trimesh.Trimesh:
     NaN/infinite coordinates or ones beyond float32, bad face indices, or only
     zero-area triangles.
     """
+    import trimesh  # only when a mesh file is read: the built-in character never needs it
+
     source = str(path)
     try:
         s = float(scale)
