@@ -140,3 +140,35 @@ def test_full_builds_find_exactly_the_pairs_within_the_radius(box):
         assert len(set(row)) == len(row)
         assert set(row) == set(live[d2[a] < H * H].tolist()) - {i}
     assert nb.cnt[live].sum() > 2 * len(live)
+
+
+def test_exact_rows_without_full_hold_each_pair_once_and_give_the_same_density():
+    """Without kernels that read whole rows, exact rows are halves: every pair closer
+    than H in exactly one of its two rows. The density summed over them equals the one
+    over whole rows (to round-off: the sums run in another order)."""
+    from vfxbleed.forces.pressure import CHUNKS, density_pass
+
+    rng = np.random.default_rng(11)
+    n, H = 2000, 0.1
+    P = rng.uniform(0.0, 0.6, (n, 3))
+    live = np.flatnonzero(rng.random(n) < 0.9)
+    P2 = P.copy()
+    P2[live] += 0.01 * rng.normal(size=(len(live), 3))  # everyone moves: exact rows
+    rho = {}
+    for full in (True, False):
+        nb = NeighbourList(H, 0.2 * H, full=full)
+        nb.update(P, live, force=True)
+        nb.update(P2, live)
+        assert nb.exact and nb.halves == (not full)
+        if not full:
+            d2 = np.sum((P2[live, None, :] - P2[None, live, :]) ** 2, axis=2)
+            want = {(min(a, b), max(a, b)) for a, b in zip(*np.nonzero(d2 < H * H)) if a != b}
+            got = [(min(i, j), max(i, j)) for i in live for j in nb.nbr[i, :nb.cnt[i]]]
+            index = {s: k for k, s in enumerate(live)}
+            assert len(got) == len(set(got))  # once
+            assert {(index[i], index[j]) for i, j in got} == want  # every pair
+        out = np.zeros(n)
+        density_pass(P2, live, nb.nbr, nb.cnt, 1.0, H, 0, np.zeros(n), out, nb.within,
+                     np.zeros(n, np.int32), np.zeros((CHUNKS, n)), nb.halves)
+        rho[full] = out[live]
+    np.testing.assert_allclose(rho[False], rho[True], rtol=1e-12)

@@ -383,11 +383,18 @@ class NeighbourList:
     within (n,) int32 : how many of a row's first entries are closer than H (written by
         the density pass, which moves them to the front)
     exact : the rows were rebuilt exactly at the last update (valid for those positions only)
+    full : every row lists all its neighbours; without it (no kernel reads whole rows:
+        no surface tension, no neighbour-scaled adhesion) exact rows hold only the
+        half of each pair list the density and force passes sum (``halves``), saving
+        the transpose that writes the other half
+    halves : the rows are such halves now (each pair in one row only)
     """
 
-    def __init__(self, support: float, skin: float):
+    def __init__(self, support: float, skin: float, full: bool = True):
         self.support = float(support)
         self.skin = float(skin)
+        self.full = bool(full)
+        self.halves = False
         self.nbr = np.zeros((0, 1), dtype=np.int32)
         self.cnt = np.zeros(0, dtype=np.int32)
         self.within = np.zeros(0, dtype=np.int32)  # of each row, the first closer than H
@@ -471,6 +478,7 @@ class NeighbourList:
         R = self.support if exact else self.radius
         if len(live) == 0:
             return
+        self.halves = exact and not self.full
         grid = grid_build(P, self.live, R, 1)
         longest = self._rows(grid, R)
         want = max(int(longest * 1.5), longest + 16)
@@ -480,9 +488,14 @@ class NeighbourList:
             self._rows(grid, R)
 
     def _rows(self, grid, R: float) -> int:
-        """Every row from the grid (forward halves in parallel, then their transpose);
-        returns the longest row's length (rows longer than nbr's width are cut)."""
+        """Every row from the grid (forward halves in parallel, then, for whole rows,
+        their transpose); returns the longest row's length (rows longer than nbr's
+        width are cut)."""
         _, dims, free, start, slots, pos, cell = grid
         _forward_rows(slots, pos, cell, start, dims, free, R, self.nbr, self.cnt)
+        if self.halves:
+            longest = int(self.cnt[slots].max())
+            np.minimum(self.cnt, self.nbr.shape[1], out=self.cnt)
+            return longest
         forward = self.cnt.copy()
         return _transpose(slots, self.nbr, self.cnt, forward)

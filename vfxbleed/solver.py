@@ -127,6 +127,7 @@ class QueryBank:
         self.face = np.full((C, n), -1, dtype=np.int64)
         self.bound = np.zeros((C, n))
         self.planes = [hasattr(c, "plane") for c in colliders]
+        self.plane_ids = np.flatnonzero(self.planes).astype(np.int64)
         self.views = [SurfaceQuery(self.closest[c], self.normal[c], self.distance[c],
                                    self.velocity[c], self.hit[c], self.face[c]) for c in range(C)]
 
@@ -138,11 +139,13 @@ class QueryBank:
 
     def update(self, P: np.ndarray, slots: np.ndarray) -> None:
         """Query every collider for ``slots`` that may be within reach of it."""
+        if self.plane_ids.size:  # every plane in one pass over the particles
+            frames = [self.colliders[c].plane() for c in self.plane_ids]
+            plane_query(P, slots, self.plane_ids, np.array([f[0] for f in frames], np.float64),
+                        np.array([f[1] for f in frames], np.float64), self.reach,
+                        self.closest, self.normal, self.distance, self.hit)
         for c, col in enumerate(self.colliders):
             if self.planes[c]:
-                point, normal = col.plane()
-                plane_query(P, slots, point, normal, self.reach, self.closest[c],
-                            self.normal[c], self.distance[c], self.velocity[c], self.hit[c])
                 continue
             q = self.views[c]
             near = slots[self.bound[c, slots] < self.reach]
@@ -179,22 +182,27 @@ class QueryBank:
 
 
 @jit
-def plane_query(P, slots, point, normal, reach, closest, normal_out, distance, velocity, hit):
-    """A static plane's :class:`SurfaceQuery` for ``slots``, written in place."""
+def plane_query(P, slots, ids, points, normals, reach, closest, normal_out, distance, hit):
+    """Static planes' :class:`SurfaceQuery` for ``slots``, written in place into the
+    bank's stacked arrays at the collider rows ``ids``: plane q through points[q] with
+    unit normal normals[q]. Closest point and normal are written only where the plane
+    is within ``reach`` (every reader looks at hits alone; the velocity stays zero), so
+    a particle far from five of a box's six walls costs five distances."""
     for a in range(len(slots)):
         i = slots[a]
-        d = (P[i, 0] - point[0]) * normal[0] + (P[i, 1] - point[1]) * normal[1] \
-            + (P[i, 2] - point[2]) * normal[2]
-        for k in range(3):
-            closest[i, k] = P[i, k] - d * normal[k]
-            normal_out[i, k] = normal[k]
-            velocity[i, k] = 0.0
-        if abs(d) <= reach:
-            hit[i] = True
-            distance[i] = d
-        else:
-            hit[i] = False
-            distance[i] = np.inf
+        for q in range(len(ids)):
+            c = ids[q]
+            d = (P[i, 0] - points[q, 0]) * normals[q, 0] + (P[i, 1] - points[q, 1]) * normals[q, 1] \
+                + (P[i, 2] - points[q, 2]) * normals[q, 2]
+            if abs(d) <= reach:
+                hit[c, i] = True
+                distance[c, i] = d
+                for k in range(3):
+                    closest[c, i, k] = P[i, k] - d * normals[q, k]
+                    normal_out[c, i, k] = normals[q, k]
+            else:
+                hit[c, i] = False
+                distance[c, i] = np.inf
 
 
 @jit
@@ -282,7 +290,11 @@ class Simulation:
         self.gravity = float(np.linalg.norm(p.solver.gravity))
         self.g = np.asarray(p.solver.gravity, dtype=np.float64)
         self.query_distance = max(self.H, p.collision.expansion * self.radius)
-        self.neighbours = NeighbourList(self.H, p.solver.neighbour_skin * self.H)
+        # whole rows only for the kernels that read them (surface tension and the
+        # neighbour count of adhesion's scaling gather over every neighbour)
+        full = p.surface_tension.method != "none" or (p.adhesion.method != "none"
+                                                      and p.adhesion.neighbour_scaling)
+        self.neighbours = NeighbourList(self.H, p.solver.neighbour_skin * self.H, full=full)
         self.state = ParticleState.allocate(scene.capacity)
         n_slots = 0 if scene.schedule is None else len(scene.schedule.slot_emitter)
         if scene.schedule is not None:
@@ -391,7 +403,7 @@ class Simulation:
                        self.halfspace.phi, self.halfspace.dphi, p.fluid.rest_density,
                        self.rho_b, self.grad_b)
         density_pass(s.P, live, nb.nbr, nb.cnt, self.mass, self.H, self.kind, self.rho_b,
-                     s.density, nb.within, self.half, self.part_rho)  # 1
+                     s.density, nb.within, self.half, self.part_rho, nb.halves)  # 1
         acc = self.acc
         acc[live] = 0.0                                             # 2
         f = p.fluid

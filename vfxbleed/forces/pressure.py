@@ -50,13 +50,16 @@ def split_row(P, i, nbr, n, H2):
 
 
 @pjit
-def density_pass(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within, half, part):
+def density_pass(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within, half, part,
+                 halves):
     """Write rho[i] for every live i. P (n,3) m; rho_boundary (n,) kg/m^3.
 
     Also orders each row (:func:`split_row`) and writes within[i] (neighbours closer
     than H, at the row's front: the force passes loop over those alone) and half[i]
     (of those, the ones with a larger slot, first). part (CHUNKS, n): scratch for the
-    chunks' partial sums."""
+    chunks' partial sums. ``halves``: the rows already hold each pair once, all closer
+    than H (:class:`vfxbleed.neighbours.NeighbourList` exact rows without ``full``),
+    and are summed as they are."""
     w0 = kernel_w(0.0, H, kind)
     H2 = H * H
     k = len(live)
@@ -66,7 +69,10 @@ def density_pass(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within, ha
             part[c, live[a]] = 0.0
         for a in range(c * k // K, (c + 1) * k // K):
             i = live[a]
-            n_in, n_up = split_row(P, i, nbr, cnt[i], H2)
+            if halves:
+                n_in, n_up = cnt[i], cnt[i]
+            else:
+                n_in, n_up = split_row(P, i, nbr, cnt[i], H2)
             within[i] = n_in
             half[i] = n_up
             xi, yi, zi = P[i, 0], P[i, 1], P[i, 2]
@@ -93,7 +99,7 @@ def density(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within):
     solver's loop); returns half (n,), the rows' forward counts."""
     half = np.zeros(len(P), dtype=np.int32)
     density_pass(P, live, nbr, cnt, mass, H, kind, rho_boundary, rho, within, half,
-                 np.zeros((CHUNKS, len(P))))
+                 np.zeros((CHUNKS, len(P))), False)
     return half
 
 
