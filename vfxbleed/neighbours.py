@@ -250,13 +250,29 @@ def _insert(P, born, is_born, live, R, nbr, cnt, P_ref, dense):
 
 
 @jit
-def make_room(new, normal, old, gap, step, tries):
+def make_room_among(new, normal, P, idx, gap, step, tries):
     """Move each point of ``new`` (k, 3), in order, out along its ``normal`` (k, 3) by
-    ``step`` (m) at a time (at most ``tries`` times) until no point of ``old`` (m, 3) and
-    no already placed new point is closer than ``gap`` (m). Returns the moved copy."""
+    ``step`` (m) at a time (at most ``tries`` times) until no point P[idx] (the old ones)
+    and no already placed new point is closer than ``gap`` (m). Returns the moved copy."""
     out = new.copy()
     g2 = gap * gap
-    if len(new) * len(old) <= 65536:  # a few births among a few thousand: a direct scan
+    if len(new) * len(idx) <= 65536:  # a few births among a few thousand: a direct scan
+        # of the old points that can block one: within gap + the longest move of the new
+        # points' bounding box (one pass over them, not one per try)
+        lo = np.full(3, np.inf)
+        hi = np.full(3, -np.inf)
+        for k in range(len(new)):
+            for d in range(3):
+                lo[d] = min(lo[d], new[k, d])
+                hi[d] = max(hi[d], new[k, d])
+        pad = gap + tries * step
+        near = np.empty(len(idx), dtype=np.int64)
+        m = 0
+        for f in range(len(idx)):
+            b = idx[f]
+            near[m] = b
+            m += 1 if (lo[0] - pad <= P[b, 0] <= hi[0] + pad and lo[1] - pad <= P[b, 1] <= hi[1] + pad
+                       and lo[2] - pad <= P[b, 2] <= hi[2] + pad) else 0
         for k in range(len(out)):
             for _ in range(tries):
                 blocked = False
@@ -266,9 +282,10 @@ def make_room(new, normal, old, gap, step, tries):
                         blocked = True
                         break
                 if not blocked:
-                    for b in range(len(old)):
-                        if (out[k, 0] - old[b, 0]) ** 2 + (out[k, 1] - old[b, 1]) ** 2 \
-                                + (out[k, 2] - old[b, 2]) ** 2 < g2:
+                    for f in range(m):
+                        b = near[f]
+                        if (out[k, 0] - P[b, 0]) ** 2 + (out[k, 1] - P[b, 1]) ** 2 \
+                                + (out[k, 2] - P[b, 2]) ** 2 < g2:
                             blocked = True
                             break
                 if not blocked:
@@ -276,8 +293,8 @@ def make_room(new, normal, old, gap, step, tries):
                 for d in range(3):
                     out[k, d] += step * normal[k, d]
         return out
-    if len(old):
-        lo, dims, free, start, slot, pos, cell = grid_build(old, np.arange(len(old)), gap, 1)
+    if len(idx):
+        lo, dims, free, start, slot, pos, cell = grid_build(P, idx, gap, 1)
         mask = len(start) - 2
     for k in range(len(out)):
         for _ in range(tries):
@@ -288,7 +305,7 @@ def make_room(new, normal, old, gap, step, tries):
                 if d < g2:
                     blocked = True
                     break
-            if not blocked and len(old):
+            if not blocked and len(idx):
                 cx = _cell_of(out[k, 0], lo[0], gap, 1)
                 cy = _cell_of(out[k, 1], lo[1], gap, 1)
                 cz = _cell_of(out[k, 2], lo[2], gap, 1)
@@ -309,6 +326,14 @@ def make_room(new, normal, old, gap, step, tries):
             for d in range(3):
                 out[k, d] += step * normal[k, d]
     return out
+
+
+def make_room(new, normal, old, gap, step, tries):
+    """:func:`make_room_among` with the old points given as an array (m, 3)."""
+    old = np.ascontiguousarray(old, dtype=np.float64).reshape(-1, 3)
+    return make_room_among(np.ascontiguousarray(new, dtype=np.float64),
+                           np.ascontiguousarray(normal, dtype=np.float64), old,
+                           np.arange(len(old)), gap, step, tries)
 
 
 @jit

@@ -35,7 +35,7 @@ from .forces.pressure import CHUNKS, density_pass
 from .forces.surface_tension import surface_tension_acceleration
 from .io.base import FrameData
 from .kernels import KERNEL_IDS
-from .neighbours import NeighbourList, count_within, make_room
+from .neighbours import NeighbourList, count_within, make_room_among
 from .numba_config import jit, pjit, prange
 from .spawning.disk_offset import disk_offsets
 from .spawning.gushing import gush_velocities
@@ -544,10 +544,9 @@ class Simulation:
         instead of overlapping it, which would blast both apart through the stiff
         equation of state (the report's "exploding" overlaps, 4.4)."""
         spacing = self.scene.params.particle_spacing
-        old = np.ascontiguousarray(self.state.P[self.state.alive])
-        return make_room(np.ascontiguousarray(P_new, dtype=np.float64),
-                         np.ascontiguousarray(normal, dtype=np.float64), old, 0.8 * spacing,
-                         spacing, tries)
+        return make_room_among(np.ascontiguousarray(P_new, dtype=np.float64),
+                               np.ascontiguousarray(normal, dtype=np.float64), self.state.P,
+                               np.flatnonzero(self.state.alive), 0.8 * spacing, spacing, tries)
 
     def spawn(self) -> tuple[np.ndarray, np.ndarray]:
         """Expire particles past their lifetime and give due slots a birth. Returns the
