@@ -172,3 +172,41 @@ def test_exact_rows_without_full_hold_each_pair_once_and_give_the_same_density()
                      np.zeros(n, np.int32), np.zeros((CHUNKS, n)), nb.halves)
         rho[full] = out[live]
     np.testing.assert_allclose(rho[False], rho[True], rtol=1e-12)
+
+
+_THREADS_SCRIPT = """
+import hashlib, sys
+import vfxbleed.numba_config as c
+c.PARALLEL_MIN = 1  # the parallel kernels even for this small block
+from vfxbleed import bench, neighbours
+neighbours.EXACT_SHARE = -1.0  # exact rows at every update
+from vfxbleed.solver import Simulation
+sim = Simulation(bench.dambreak_scene(1000))
+sim.neighbours.full = sys.argv[1] == "full"
+exact = 0
+for _ in range(40):
+    sim.substep(0.001)
+    exact += sim.neighbours.exact
+s = sim.state
+print(exact, sim.neighbours.halves, hashlib.sha256(s.P.tobytes() + s.v.tobytes() + s.density.tobytes()).hexdigest())
+"""
+
+
+@pytest.mark.parametrize("rows", ["full", "halves"])
+def test_exact_rows_and_pair_chunks_are_bit_identical_on_one_and_two_threads(rows):
+    """The parallel forward scans, the transpose (whole rows) or its absence (halves), and
+    the pair passes' fixed chunks give the same bits on one thread and on two."""
+    import os
+    import subprocess
+    import sys
+
+    out = {}
+    for threads in ("1", "2"):
+        env = dict(os.environ, NUMBA_NUM_THREADS=threads)
+        run = subprocess.run([sys.executable, "-c", _THREADS_SCRIPT, rows], env=env,
+                             capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        out[threads] = run.stdout.split()
+    assert out["1"] == out["2"]
+    exact, halves, _ = out["1"]
+    assert int(exact) >= 35 and halves == str(rows == "halves")
