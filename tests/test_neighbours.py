@@ -42,17 +42,24 @@ def _churn(nb, P, alive, H, rng, box, speed, steps):
     return rebuilt, exact
 
 
-@pytest.mark.parametrize("seed,box", [(0, 0.45), (1, 0.45), (2, 1.5), (3, 1.5)])
-def test_rows_hold_every_pair_within_the_support(seed, box):
-    """Bulk fluid (box 0.45: about 27 neighbours each) and scattered drops (1.5: about 1)
-    take the two grid layouts of the row refresh. A tenth of the particles move fast, the
-    rest a tenth of the skin per substep: the rows are kept up incrementally."""
+def _cloud(seed: int, box: float):
+    """400 random slots in a box, 70 % alive, with rows built (H = 0.1, skin 0.2 H):
+    (rng, P, alive, nb, n, H)."""
     rng = np.random.default_rng(seed)
     n, H = 400, 0.1
     P = rng.uniform(0.0, box, (n, 3))
     alive = rng.random(n) < 0.7
     nb = NeighbourList(H, 0.2 * H)
     nb.update(P, np.flatnonzero(alive), force=True)
+    return rng, P, alive, nb, n, H
+
+
+@pytest.mark.parametrize("seed,box", [(0, 0.45), (1, 0.45), (2, 1.5), (3, 1.5)])
+def test_rows_hold_every_pair_within_the_support(seed, box):
+    """Bulk fluid (box 0.45: about 27 neighbours each) and scattered drops (1.5: about 1)
+    take the two grid layouts of the row refresh. A tenth of the particles move fast, the
+    rest a tenth of the skin per substep: the rows are kept up incrementally."""
+    rng, P, alive, nb, n, H = _cloud(seed, box)
     speed = np.where(rng.random(n) < 0.1, 0.05, 0.0012)
     rebuilt, exact = _churn(nb, P, alive, H, rng, box, speed, 60)
     assert rebuilt < 10 and exact < 10  # births, deaths and movers without full rebuilds
@@ -62,12 +69,7 @@ def test_rows_hold_every_pair_within_the_support(seed, box):
 def test_rows_go_exact_while_everything_moves_and_come_back(seed, box):
     """Every particle moving a third of the skin per substep (a splash): exact rows,
     rebuilt each substep; when the motion calms down, incremental rows again."""
-    rng = np.random.default_rng(seed)
-    n, H = 400, 0.1
-    P = rng.uniform(0.0, box, (n, 3))
-    alive = rng.random(n) < 0.7
-    nb = NeighbourList(H, 0.2 * H)
-    nb.update(P, np.flatnonzero(alive), force=True)
+    rng, P, alive, nb, n, H = _cloud(seed, box)
     rebuilt, exact = _churn(nb, P, alive, H, rng, box, np.full(n, 0.006), 20)
     assert exact >= 18
     rebuilt, exact = _churn(nb, P, alive, H, rng, box, np.full(n, 0.0003), 20)
