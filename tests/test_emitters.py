@@ -336,3 +336,19 @@ def test_max_emitters_cap_raises_preset_error(character):
     assert "wound.max_emitters" in str(info.value) and f"needs {n} emitters" in str(info.value)
     scene = build_scene(load_preset("cut", [f"wound.max_emitters={n}"]), c)  # exactly at the cap
     assert len(scene.binding) == n
+
+
+def test_closest_points_on_triangles_match_trimesh():
+    """The float64 point-triangle closest points (set-up queries, area wounds) equal
+    trimesh's on random triangles and points in every Voronoi region, slivers included."""
+    from vfxbleed.emitters import closest_on_triangles
+
+    rng = np.random.default_rng(5)
+    tri = rng.normal(size=(4000, 3, 3))
+    tri[:50, 2] = tri[:50, 0] + 1e-9 * rng.normal(size=(50, 3))  # slivers
+    p = rng.normal(size=(4000, 3)) * 2.0
+    ours, bary = closest_on_triangles(tri, p)
+    theirs = trimesh.triangles.closest_point(tri, p)
+    np.testing.assert_allclose(ours, theirs, atol=1e-9)
+    np.testing.assert_allclose(np.einsum("ek,ekj->ej", bary, tri), ours, atol=1e-12)
+    assert np.all(bary >= -1e-12) and np.allclose(bary.sum(axis=1), 1.0)

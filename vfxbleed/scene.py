@@ -15,7 +15,8 @@ import numpy as np
 from .colliders.box import box_walls
 from .colliders.mesh import MeshCollider
 from .colliders.plane import GroundPlane
-from .emitters import EmitterBinding, Surface, bind, cut_points, ray_pick, snap
+from .emitters import (EmitterBinding, Surface, bind, closest_on_triangles, cut_points, ray_pick,
+                       snap)
 from .spawning import make_schedule
 from .spawning.disk_offset import tangent_frame
 from .errors import InputError, PresetError
@@ -216,8 +217,6 @@ def area_binding(character: Character, mesh: Surface, params: BakeParams,
                               f"no such group in {character.name}; groups are {known}")
         faces = np.asarray(groups[w.group], dtype=np.int64)
     else:
-        from trimesh import triangles  # vectorised point-triangle distances
-
         tri = mesh.triangles
         near = np.zeros(len(tri), dtype=bool)
         for name in wound_landmarks(params, placement):
@@ -228,7 +227,7 @@ def area_binding(character: Character, mesh: Surface, params: BakeParams,
             if radius == 0.0:
                 raise PresetError(params.source, "wound.region_radius", radius,
                                   "an area wound placed with --at/--ray needs a region radius > 0")
-            closest = triangles.closest_point(tri, np.broadcast_to(centre, (len(tri), 3)))
+            closest = closest_on_triangles(tri, np.broadcast_to(centre, (len(tri), 3)))[0]
             near |= np.linalg.norm(closest - centre, axis=1) <= radius
             spheres.append((centre, radius))
         faces = np.flatnonzero(near)  # never empty: the centre is on the surface
