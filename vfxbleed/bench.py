@@ -138,7 +138,7 @@ def report_scene(methods: tuple[str, ...], emitters: int, triangles: int, seed: 
     rng = np.random.default_rng([seed, 1])
     schedule = SpawnSchedule.steady(emitters, per, REPORT_LIFETIME,
                                     rng.uniform(0.0, REPORT_LIFETIME / per, emitters))
-    colliders = make_colliders(params, character)
+    colliders = make_colliders(params, character, mesh.collider)  # one BVH, as build_scene
     return Scene(params=params, colliders=colliders, vertices=character.vertices,
                  faces=character.faces, binding=binding, schedule=schedule,
                  adhesive=[len(colliders) - 1])

@@ -413,30 +413,33 @@ def _build(voxel: float = VOXEL) -> Character:
     """Mesh and landmarks at one resolution, built once (and kept on disk, see the module
     docstring); every array is read-only."""
     path = _cache_path(voxel)
-    cached = _read_cache(path)
-    names = None
-    if cached is not None and {"vertices", "faces", "landmarks"} <= set(cached):
-        V, F, L = cached["vertices"], cached["faces"], cached["landmarks"]
-        if (V.ndim == 2 and V.shape[1:] == (3,) and len(V) and np.isfinite(V).all()
-                and F.ndim == 2 and F.shape[1:] == (3,) and len(F) and F.min() >= 0
-                and F.max() < len(V)):
-            names = list(_landmark_specs(float(V[:, 1].max()) + 0.1)) + ["body"]
-            if L.shape != (len(names), 10) or not np.isfinite(L).all():
-                names = None
-    if names is None:  # missing or damaged: build, and write it over
+    cached = _read_cache(path) or {}
+    V, F, L = (cached.get(k) for k in ("vertices", "faces", "landmarks"))
+    if not _whole(V, F, L):  # missing or damaged: build, and write it over
         V, F = _mesh_body(voxel)
-        landmarks = _landmarks(V, F)
-        names = list(landmarks)
         L = np.array([np.concatenate([lm.point, lm.normal, lm.tangent, [lm.radius]])
-                      for lm in landmarks.values()])
+                      for lm in _landmarks(V, F).values()])
         _write_cache(path, {"vertices": V, "faces": F, "landmarks": L})
-    texts = {k: v[4] for k, v in _landmark_specs(float(V[:, 1].max()) + 0.1).items()}
-    texts["body"] = BODY_TEXT
+    specs = _landmark_specs(float(V[:, 1].max()) + 0.1)
+    texts = [spec[4] for spec in specs.values()] + [BODY_TEXT]
     landmarks = {name: Landmark(row[0:3].copy(), row[3:6].copy(), row[6:9].copy(),
-                                float(row[9]), texts[name]) for name, row in zip(names, L)}
+                                float(row[9]), text)
+                 for name, row, text in zip([*specs, "body"], L, texts)}
     for arr in [V, F] + [a for lm in landmarks.values() for a in (lm.point, lm.normal, lm.tangent)]:
         arr.setflags(write=False)
     return Character(vertices=V, faces=F, landmarks=landmarks)
+
+
+def _whole(V, F, L) -> bool:
+    """True if cached arrays make a usable body: finite vertices (V, 3), faces (F, 3)
+    indexing them, and one finite row of 10 per landmark (point, normal, tangent,
+    radius), the landmarks of :func:`_landmark_specs` and "body" in that order."""
+    if V is None or F is None or L is None:
+        return False
+    return bool(V.ndim == 2 and V.shape[1:] == (3,) and len(V) and np.isfinite(V).all()
+                and F.ndim == 2 and F.shape[1:] == (3,) and len(F) and F.min() >= 0
+                and F.max() < len(V)
+                and L.shape == (len(_landmark_specs(0.0)) + 1, 10) and np.isfinite(L).all())
 
 
 BODY_TEXT = "Whole body: front of the torso at the centroid's height; radius reaches every vertex"
