@@ -47,3 +47,33 @@ def test_skipping_far_particles_changes_nothing(overrides):
     for name, arr in fast.state.arrays().items():
         np.testing.assert_array_equal(arr, getattr(full.state, name), err_msg=name)
     assert fast.substeps == full.substeps
+
+
+def test_planes_store_only_changes_yet_match_a_fresh_query():
+    """Planes write a miss only where the last answer was a hit; after particles wander in
+    and out of reach of the walls (and slots die and come back), the bank must hold what
+    a fresh bank's single query gives."""
+    from vfxbleed.colliders.plane import GroundPlane, Plane
+
+    walls = [GroundPlane(0.0), Plane((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)),
+             Plane((0.0, 0.0, -1.0), (0.0, 0.3, 1.0))]
+    rng = np.random.default_rng(4)
+    n, reach = 400, 0.2
+    P = rng.uniform(-1.0, 1.0, (n, 3))
+    bank = solver.QueryBank(walls, n, reach, 0.1)
+    hits = 0
+    for _ in range(12):
+        P += rng.normal(0.0, 0.08, P.shape)
+        slots = np.flatnonzero(rng.random(n) < 0.8)  # a fifth of the slots dead this time
+        bank.update(P, slots)
+        fresh = solver.QueryBank(walls, n, reach, 0.1)
+        fresh.update(P, slots)
+        h = fresh.hit[:, slots]
+        hits += int(h.sum())
+        np.testing.assert_array_equal(bank.hit[:, slots], h)
+        np.testing.assert_array_equal(bank.distance[:, slots], fresh.distance[:, slots])
+        for c in range(len(walls)):
+            s = slots[h[c]]
+            np.testing.assert_array_equal(bank.closest[c, s], fresh.closest[c, s])
+            np.testing.assert_array_equal(bank.normal[c, s], fresh.normal[c, s])
+    assert 0 < hits < 0.5 * 12 * len(walls) * n  # both hits and misses were exercised

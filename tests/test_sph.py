@@ -236,3 +236,29 @@ def test_density_pass_moves_the_neighbours_within_the_support_to_the_front():
     pressure_acceleration(P, rho, p, nb.live, nb.nbr, nb.cnt, m, H, 0, full)
     pressure_acceleration(P, rho, p, nb.live, nb.nbr, nb.within, m, H, 0, trimmed)
     np.testing.assert_allclose(trimmed, full, rtol=1e-12, atol=1e-12 * np.abs(full).max())
+
+
+@pytest.mark.parametrize("gamma", [7.0, 1.0, 7.5])
+def test_solver_pressure_equals_tait(gamma):
+    """The solver's pressure (integer exponents by repeated squaring, others by pow) is the
+    Tait equation of state, clamped at zero, with pr2 = p / rho^2 and the boundary's
+    mirrored push -2 pr2 grad rho_b."""
+    from vfxbleed.solver import pressure_and_boundary
+
+    rng = np.random.default_rng(2)
+    n = 500
+    rho = 1000.0 * rng.uniform(0.8, 1.3, n)
+    grad_b = rng.normal(0.0, 1e4, (n, 3))
+    live = np.flatnonzero(rng.random(n) < 0.9)
+    p, pr2, acc = np.zeros(n), np.zeros(n), np.zeros((n, 3))
+    c0 = 20.0
+    pressure_and_boundary(rho, p, pr2, live, grad_b, 1000.0, 1000.0 * c0 ** 2 / gamma, gamma,
+                          acc)
+    want = tait_pressure(rho[live], 1000.0, c0, gamma)
+    assert (want == 0.0).any() and (want > 0.0).any()  # the clamp and the curve both met
+    np.testing.assert_allclose(p[live], want, rtol=1e-13, atol=1e-9)
+    np.testing.assert_allclose(pr2[live], want / rho[live] ** 2, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(acc[live], -2.0 * (want / rho[live] ** 2)[:, None] * grad_b[live],
+                               rtol=1e-12, atol=1e-12)
+    dead = np.setdiff1d(np.arange(n), live)
+    assert not p[dead].any() and not acc[dead].any()

@@ -186,21 +186,27 @@ def plane_query(P, slots, ids, points, normals, reach, closest, normal_out, dist
     """Static planes' :class:`SurfaceQuery` for ``slots``, written in place into the
     bank's stacked arrays at the collider rows ``ids``: plane q through points[q] with
     unit normal normals[q]. Closest point and normal are written only where the plane
-    is within ``reach`` (every reader looks at hits alone; the velocity stays zero), so
-    a particle far from five of a box's six walls costs five distances."""
-    for a in range(len(slots)):
-        i = slots[a]
-        for q in range(len(ids)):
-            c = ids[q]
-            d = (P[i, 0] - points[q, 0]) * normals[q, 0] + (P[i, 1] - points[q, 1]) * normals[q, 1] \
-                + (P[i, 2] - points[q, 2]) * normals[q, 2]
+    is within ``reach`` (every reader looks at hits alone; the velocity stays zero), and
+    a miss is written only where the last answer was a hit (a miss is always stored as
+    hit False, distance inf): a particle far from five of a box's six walls costs five
+    distances and no store (0.16 against 0.11 ms for six walls at 10k particles)."""
+    for q in range(len(ids)):
+        c = ids[q]
+        nx, ny, nz = normals[q, 0], normals[q, 1], normals[q, 2]
+        off = points[q, 0] * nx + points[q, 1] * ny + points[q, 2] * nz
+        for a in range(len(slots)):
+            i = slots[a]
+            d = P[i, 0] * nx + P[i, 1] * ny + P[i, 2] * nz - off
             if abs(d) <= reach:
                 hit[c, i] = True
                 distance[c, i] = d
-                for k in range(3):
-                    closest[c, i, k] = P[i, k] - d * normals[q, k]
-                    normal_out[c, i, k] = normals[q, k]
-            else:
+                closest[c, i, 0] = P[i, 0] - d * nx
+                closest[c, i, 1] = P[i, 1] - d * ny
+                closest[c, i, 2] = P[i, 2] - d * nz
+                normal_out[c, i, 0] = nx
+                normal_out[c, i, 1] = ny
+                normal_out[c, i, 2] = nz
+            elif hit[c, i]:
                 hit[c, i] = False
                 distance[c, i] = np.inf
 
@@ -260,12 +266,27 @@ def kick_drift(P, v, acc, live, g, dt, step, age):
 
 
 @jit
+def _int_power(x, e):
+    """x ** e for an integer e >= 0 by repeated squaring: a few multiplications, where
+    pow() took a fifth of the 10k dam break's serial time (0.25 ms per step)."""
+    y = 1.0
+    while e > 0:
+        if e & 1:
+            y *= x
+        x *= x
+        e >>= 1
+    return y
+
+
+@jit
 def pressure_and_boundary(rho, p, pr2, live, grad_b, rest_density, B, gamma, acc):
     """Tait pressure p (clamped at zero), pr2 = p / rho^2, and the boundary's mirrored
     pressure acceleration, a_i -= 2 p_i / rho_i^2 grad rho_b, for live slots."""
+    whole = gamma == math.floor(gamma)
     for a in range(len(live)):
         i = live[a]
-        pi = max(B * ((rho[i] / rest_density) ** gamma - 1.0), 0.0)
+        x = rho[i] / rest_density
+        pi = max(B * ((_int_power(x, int(gamma)) if whole else x ** gamma) - 1.0), 0.0)
         p[i] = pi
         pr2[i] = pi / (rho[i] * rho[i])
         f = -2.0 * pr2[i]
