@@ -122,20 +122,27 @@ def test_union_of_sorted_slots():
     assert _union(a, np.zeros(0, np.int64)).tolist() == a.tolist()
 
 
-@pytest.mark.parametrize("box", [0.45, 30.0])
-def test_full_builds_find_exactly_the_pairs_within_the_radius(box):
+@pytest.mark.parametrize("layout", ["dense", "hashed", "hashed, nearby cells colliding"])
+def test_full_builds_find_exactly_the_pairs_within_the_radius(layout):
     """Forward halves plus their transpose give every pair closer than the radius, once
-    in each of its two rows, on a dense table (box 0.45) and a hashed one (clusters
-    30 m apart: the grid does not fit a table of 2k buckets)."""
+    in each of its two rows: on a dense table (a 0.45 m box), a hashed one (clusters 30 m
+    apart: the grid does not fit a table of 2k buckets) and a hashed one where cells a
+    step apart share buckets (the grid 65,536 cells long, a multiple of every table size
+    tried), so that the scan must check each candidate's cell."""
     rng = np.random.default_rng(7)
     n, H = 3000, 0.1
-    P = rng.uniform(0.0, box, (n, 3))
-    if box > 1:  # clusters far apart, so that rows are not empty
-        P = rng.uniform(0.0, 0.3, (n, 3)) + rng.integers(0, 100, (n, 1)) * box / 100
+    P = rng.uniform(0.0, 0.45, (n, 3))
+    if layout != "dense":  # clusters far apart, so that rows are not empty
+        P = rng.uniform(0.0, 0.3, (n, 3)) + rng.integers(0, 100, (n, 1)) * 0.3
     live = np.flatnonzero(rng.random(n) < 0.8)
+    if layout == "hashed, nearby cells colliding":
+        P[live[0]] = (0.0, 0.0, 0.0)
+        P[live[1]] = (6553.35, 0.0, 0.0)  # in cell 65,533 + 1 of padding: 65,536 along x
     nb = NeighbourList(H, 0.0)
     nb.update(P, live, force=True)
-    assert grid_build(P, live, H, 1)[2] == (box < 1)  # dense table or hashed
+    _, dims, free, start = grid_build(P, live, H, 1)[:4]
+    assert (np.prod(dims) > len(start) - 1) == (layout != "dense")  # hashed or not
+    assert free == (layout != "hashed, nearby cells colliding")
     d2 = np.sum((P[live, None, :] - P[None, live, :]) ** 2, axis=2)
     for a, i in enumerate(live):
         row = nb.nbr[i, :nb.cnt[i]].tolist()

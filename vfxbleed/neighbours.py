@@ -76,14 +76,30 @@ def _cell_of(x, lo, C, pad):
 
 
 @jit
+def _spread(dims, mask):
+    """True if no two cells less than three apart along every axis share a bucket of the
+    table (mask + 1 buckets)."""
+    for dz in range(-2, 3):
+        for dy in range(-2, 3):
+            for dx in range(-2, 3):
+                if (dx != 0 or dy != 0 or dz != 0) \
+                        and ((dx + dims[0] * (dy + dims[1] * dz)) & mask) == 0:
+                    return False
+    return True
+
+
+@jit
 def grid_build(P, idx, C, pad):
     """The points P[idx] counting-sorted into a hashed grid of cells C (m) wide, with
     ``pad`` empty cells around them (the point x is in cell floor((x - lo) / C) + pad
     along each axis): (lo (3,), dims (3,), free, start (T+1,), slot (k,),
     pos (k, 3), cell (k, 3)). Bucket t holds entries start[t]:start[t+1] of slot (the
     values of idx), pos (their points, copied so that a cell is read from consecutive
-    memory) and cell (their integer cells). ``free``: the grid fits the table, every
-    cell has its own bucket and a row of cells along x is one run of entries."""
+    memory) and cell (their integer cells). A row of cells along x is one run of
+    buckets. ``free``: no two cells less than three apart along every axis share a
+    bucket (always so when the grid fits the table; a hashed table is enlarged up to 8
+    times to make it so), so a scan of the cells around a particle meets the other
+    cells in its buckets only as particles too far to pass a distance test."""
     k = len(idx)
     lo = np.full(3, np.inf)
     for b in range(k):
@@ -102,6 +118,12 @@ def grid_build(P, idx, C, pad):
     free = size <= 8 * k + 4096  # a dense block: one bucket per cell is cheap
     while T < (size if free else 2 * k):
         T *= 2
+    if not free:
+        t = T
+        while t <= 8 * T and not _spread(dims, t - 1):
+            t *= 2
+        if t <= 8 * T:
+            T, free = t, True
     mask = T - 1
     start = np.zeros(T + 1, dtype=np.int64)
     key = np.empty(k, dtype=np.int64)
@@ -158,12 +180,14 @@ def _forward_rows(live, pos, cell, start, dims, free, R, nbr, cnt):
                     e0, e1 = 0, start[(t + 3) & mask]
                 if line == 0:
                     e0 = max(e0, a + 1)
+                if e0 >= e1:  # empty cells are most of them in films and drops
+                    continue
                 for e in range(e0, e1):
                     dx = xi - pos[e, 0]
                     dy = yi - pos[e, 1]
                     dz = zi - pos[e, 2]
                     ok = dx * dx + dy * dy + dz * dz < R2
-                    if not free:  # a hashed table: another cell may share the bucket
+                    if not free:  # a nearby cell may share the bucket
                         ok = ok & (cell[e, 1] == ny) & (cell[e, 2] == nz) \
                             & (abs(cell[e, 0] - cx) <= 1)
                     nbr[i, min(c, last)] = live[e]
