@@ -250,7 +250,7 @@ def test_solver_pressure_equals_tait(gamma):
     rho = 1000.0 * rng.uniform(0.8, 1.3, n)
     grad_b = rng.normal(0.0, 1e4, (n, 3))
     live = np.flatnonzero(rng.random(n) < 0.9)
-    p, pr2, acc = np.zeros(n), np.zeros(n), np.zeros((n, 3))
+    p, pr2, acc = np.zeros(n), np.zeros(n), np.full((n, 3), 7.0)  # acc is overwritten
     c0 = 20.0
     pressure_and_boundary(rho, p, pr2, live, grad_b, 1000.0, 1000.0 * c0 ** 2 / gamma, gamma,
                           acc)
@@ -261,4 +261,4 @@ def test_solver_pressure_equals_tait(gamma):
     np.testing.assert_allclose(acc[live], -2.0 * (want / rho[live] ** 2)[:, None] * grad_b[live],
                                rtol=1e-12, atol=1e-12)
     dead = np.setdiff1d(np.arange(n), live)
-    assert not p[dead].any() and not acc[dead].any()
+    assert not p[dead].any() and (acc[dead] == 7.0).all()

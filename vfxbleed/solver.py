@@ -281,7 +281,9 @@ def _int_power(x, e):
 @jit
 def pressure_and_boundary(rho, p, pr2, live, grad_b, rest_density, B, gamma, acc):
     """Tait pressure p (clamped at zero), pr2 = p / rho^2, and the boundary's mirrored
-    pressure acceleration, a_i -= 2 p_i / rho_i^2 grad rho_b, for live slots."""
+    pressure acceleration, acc_i = -2 p_i / rho_i^2 grad rho_b, for live slots: acc is
+    written, not added to (it starts each substep here; clearing it with
+    ``acc[live] = 0`` first took 0.09 ms at 10k particles)."""
     whole = gamma == math.floor(gamma)
     for a in range(len(live)):
         i = live[a]
@@ -290,9 +292,9 @@ def pressure_and_boundary(rho, p, pr2, live, grad_b, rest_density, B, gamma, acc
         p[i] = pi
         pr2[i] = pi / (rho[i] * rho[i])
         f = -2.0 * pr2[i]
-        acc[i, 0] += f * grad_b[i, 0]
-        acc[i, 1] += f * grad_b[i, 1]
-        acc[i, 2] += f * grad_b[i, 2]
+        acc[i, 0] = f * grad_b[i, 0]
+        acc[i, 1] = f * grad_b[i, 1]
+        acc[i, 2] = f * grad_b[i, 2]
 
 
 class Simulation:
@@ -425,8 +427,7 @@ class Simulation:
                        self.rho_b, self.grad_b)
         density_pass(s.P, live, nb.nbr, nb.cnt, self.mass, self.H, self.kind, self.rho_b,
                      s.density, nb.within, self.half, self.part_rho, nb.halves)  # 1
-        acc = self.acc
-        acc[live] = 0.0                                             # 2
+        acc = self.acc                                              # 2: written first here
         f = p.fluid
         pressure_and_boundary(s.density, s.pressure, self.pr2, live, self.grad_b,
                               f.rest_density,
