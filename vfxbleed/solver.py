@@ -148,9 +148,7 @@ class QueryBank:
             if self.planes[c]:
                 continue
             q = self.views[c]
-            near = slots[self.bound[c, slots] < self.reach]
-            q.hit[slots] = False
-            q.distance[slots] = np.inf
+            near = _clear_far(slots, self.bound[c], self.reach, q.hit, q.distance)
             if len(near) == 0:
                 continue
             if hasattr(col, "query_raw"):  # a mesh: warp's answer scattered in one loop
@@ -174,11 +172,35 @@ class QueryBank:
         skin_speed[c] dt: lower the distance bounds accordingly."""
         for c in range(len(self.colliders)):
             if not self.planes[c]:
-                self.bound[c, live] -= step + skin_speed[c] * dt
+                _lower(self.bound[c], live, step, skin_speed[c] * dt)
 
     def forget(self, slots: np.ndarray) -> None:
         """New particles: query them on the next update."""
         self.bound[:, slots] = 0.0
+
+
+@jit
+def _clear_far(slots, bound, reach, hit, distance):
+    """Mark every slot a miss (hit False, distance inf) and return those whose distance
+    bound is inside ``reach``: the ones to query. One compiled pass, where numpy's fancy
+    indexing took three (about 40 us per substep for 2,500 particles)."""
+    near = np.empty(len(slots), dtype=np.int64)
+    k = 0
+    for a in range(len(slots)):
+        i = slots[a]
+        hit[i] = False
+        distance[i] = np.inf
+        if bound[i] < reach:
+            near[k] = i
+            k += 1
+    return near[:k]
+
+
+@jit
+def _lower(bound, live, step, skin):
+    """bound[live[a]] -= step[a] + skin."""
+    for a in range(len(live)):
+        bound[live[a]] -= step[a] + skin
 
 
 @jit

@@ -34,6 +34,9 @@ _UNBOUNDED = 1.0e18
 # relative round-off, so a shorter p - closest would point ~1 % or more off.
 _NORMAL_EPS_REL = 1.0e-5
 
+# The query kernels' outputs, in their argument order
+_NAMES = ("closest", "normal", "distance", "velocity", "face", "hit")
+
 
 def _init_warp() -> None:
     """Initialise warp on first use, without its banner and module-load messages.
@@ -283,6 +286,7 @@ class MeshCollider:
             velocities=self._wp_velocities,
             support_winding_number=self.sign_method == "winding_number",
         )
+        self._recorded = None  # the query launch, recorded for its buffers
         self._update_eps()
 
     def _update_eps(self) -> None:
@@ -372,25 +376,34 @@ class MeshCollider:
         the point itself). For the solver, which scatters them into its query bank."""
         n = len(P)
         md = float(min(max(float(max_distance), 0.0), _UNBOUNDED))
-        buf = self._buffers(n)
-        buf["points"].numpy()[:n] = P
+        buf, views = self._buffers(n)
+        views["points"][:n] = P
         if self.sign_method == "pseudonormal":
             kernel = _query_pseudonormal_kernel
         else:
             kernel = _query_winding_kernel
-        names = ("closest", "normal", "distance", "velocity", "face", "hit")
-        wp.launch(
-            kernel,
-            dim=n,
-            inputs=[self._mesh.id, buf["points"], md, float(self._normal_eps)],
-            outputs=[buf[k] for k in names],
-            device="cpu",
-        )
-        return tuple(buf[k].numpy()[:n] for k in names)
+        # the launch is recorded once per set of buffers and replayed: wp.launch packs
+        # its ten arguments anew each time (18 us against 6 us per query)
+        rec = self._recorded
+        if rec is None or rec[0] is not buf:
+            launch = wp.launch(kernel, dim=n, inputs=[self._mesh.id, buf["points"], md,
+                                                      float(self._normal_eps)],
+                               outputs=[buf[k] for k in _NAMES], device="cpu", record_cmd=True)
+            rec = self._recorded = [buf, launch, md, float(self._normal_eps)]
+        launch = rec[1]
+        if rec[2] != md:
+            launch.set_param_at_index(2, md)
+            rec[2] = md
+        if rec[3] != float(self._normal_eps):
+            launch.set_param_at_index(3, float(self._normal_eps))
+            rec[3] = float(self._normal_eps)
+        launch.set_dim(n)
+        launch.launch()
+        return tuple(views[k][:n] for k in _NAMES)
 
-    def _buffers(self, n: int) -> dict:
-        """Warp arrays for queries of up to n points, kept between calls (allocating
-        them per query cost more than a small query itself)."""
+    def _buffers(self, n: int) -> tuple[dict, dict]:
+        """Warp arrays for queries of up to n points and their numpy views, kept between
+        calls (allocating them per query cost more than a small query itself)."""
         buf = getattr(self, "_buf", None)
         if buf is None or len(buf["points"]) < n:
             size = max(n, 2 * len(buf["points"]) if buf else 256)
@@ -398,7 +411,8 @@ class MeshCollider:
                 ("points", wp.vec3), ("closest", wp.vec3), ("normal", wp.vec3),
                 ("distance", float), ("velocity", wp.vec3), ("face", int), ("hit", wp.int32))}
             self._buf = buf
-        return buf
+            self._views = {k: a.numpy() for k, a in buf.items()}
+        return buf, self._views
 
     def closest_face(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unbounded closest point on the mesh, e.g. to bind an emitter to the skin.
