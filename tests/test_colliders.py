@@ -252,6 +252,36 @@ def test_set_vertices_refits_and_interpolates_vertex_velocities(sphere):
         c.set_vertices(verts[:-1])
 
 
+def test_replayed_query_launch_follows_range_size_and_pose(sphere):
+    """The query launch is recorded once and replayed: a later query with another range,
+    more points (new buffers) or a moved mesh (another normal threshold) must answer as a
+    fresh collider does."""
+    c = MeshCollider(sphere.vertices, sphere.faces, name="replayed")
+    shift = np.array([0.05, 0.0, -0.02])
+    for k, (n, band, moved) in enumerate([(50, 0.02, False), (50, 0.005, False),
+                                          (3000, 0.02, False), (40, 0.01, True),
+                                          (700, 0.03, True)]):
+        if moved:
+            c.set_vertices(sphere.vertices * 1.2 + shift)
+        fresh = MeshCollider(sphere.vertices, sphere.faces, name="fresh")
+        if moved:  # moved the same way (a refit BVH), so that ties resolve alike
+            fresh.set_vertices(sphere.vertices * 1.2 + shift)
+        P = shell_points(n, 0.9 * R, 1.3 * R, seed=10 + k) * (1.2 if moved else 1.0) \
+            + (shift if moved else 0.0)
+        if moved:  # points between the old and the new pose's normal threshold (1e-5 of
+            # the mesh's size): the face normal is theirs only with the new threshold
+            tri = (sphere.vertices * 1.2 + shift)[sphere.faces[:20]]
+            nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+            P = np.concatenate([P, tri.mean(axis=1) + 1.1e-5 * 0.346 * nrm])
+        got, want = c.query(P, band), fresh.query(P, band)
+        assert 0 < want.hit.sum() < len(P)  # the range decides: some hits, some misses
+        np.testing.assert_array_equal(got.hit, want.hit)
+        np.testing.assert_array_equal(got.distance, want.distance)
+        np.testing.assert_array_equal(got.closest[want.hit], want.closest[want.hit])
+        np.testing.assert_array_equal(got.normal[want.hit], want.normal[want.hit])
+
+
 def test_raycast_hits_sphere_surface(sphere, sphere_collider):
     gap = facet_gap(sphere)
     rng = np.random.default_rng(6)
