@@ -475,3 +475,29 @@ def test_blender_imports_the_sequence(tmp_path):
     assert line is not None, result.stdout[-2000:] + result.stderr[-2000:]
     assert line == ("VFXBLEED True 3 [('density', 'FLOAT'), ('surface', 'FLOAT'), "
                     "('vel', 'VECTOR_FLOAT')]")
+
+
+def test_splat_equals_the_kernel_sums_brute_force():
+    """Every brick voxel holds sum_i W(|x - x_i|) v_i / T_i, with T_i the sum of particle
+    i's weights over all voxel centres within reach of it times the voxel volume, and the
+    sphere term min_i |x - x_i| - r within sphere_reach (compared with a direct sum over
+    all voxels of the bricks)."""
+    rng = np.random.default_rng(8)
+    n, vs, H, reach_s = 40, R, 4 * R, 2.5 * R
+    P = rng.uniform(-6 * R, 6 * R, (n, 3)) + np.array([0.0, 0.02, 0.0])
+    V = rng.normal(0.0, 0.1, (n, 3))
+    s = splat(P, V, vs, H, reach_s, R)
+    b = s.brick
+    ijk = np.stack(np.meshgrid(*[np.arange(b)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    X = ((s.bricks[:, None, :] * b + ijk[None]) * vs).reshape(-1, 3)  # voxel centres, m
+    d = np.linalg.norm(X[:, None, :] - P[None, :, :], axis=2)  # (voxels, n)
+    Wv = np.where(d < H, cubic_spline_w(d, H), 0.0)
+    T = Wv.sum(axis=0) * vs ** 3  # every voxel within H of a particle lies in its bricks
+    mass = (Wv / T).sum(axis=1)
+    mom = (Wv / T) @ V
+    sphere = np.where(d < reach_s, d - R, np.inf).min(axis=1)
+    assert (mass > 0).sum() > 1000 and np.isfinite(sphere).sum() > 100
+    np.testing.assert_allclose(s.mass_w.reshape(-1), mass, rtol=1e-12, atol=1e-9 * mass.max())
+    np.testing.assert_allclose(s.mom_w.reshape(-1, 3), mom, rtol=1e-12,
+                               atol=1e-9 * np.abs(mom).max())
+    np.testing.assert_allclose(s.sphere.reshape(-1), sphere, rtol=1e-12, atol=1e-15)

@@ -31,7 +31,7 @@ its ``name``, ``creator`` and ``units``.
 
 The splat works on 16^3 bricks touched by the particles' kernel support (sparse: a
 drop that falls to the floor adds a few bricks, not a dense box over the whole scene),
-with numpy scatter-adds (``np.bincount``) over a fixed stencil of voxel offsets.
+by a compiled loop over a fixed stencil of voxel offsets.
 
 Each frame is written to ``<file>.partial`` beside its target and renamed into place
 (``os.replace``), so a target file is always a complete frame.
@@ -46,6 +46,7 @@ import numpy as np
 
 import vfxbleed
 from vfxbleed.errors import CacheError, InputError
+from vfxbleed.numba_config import jit
 
 
 class VoxelSizeError(InputError, ValueError):
@@ -80,9 +81,6 @@ BAND_VOXELS = 3.0
 
 BRICK = 16
 """Edge of the dense blocks (voxels) the splat fills; two OpenVDB leaf nodes."""
-
-_ENTRIES_PER_CHUNK = 1 << 18
-"""Particle-voxel pairs handled per numpy pass (some 40 MB of temporaries)."""
 
 _KEY_BITS = 21
 _KEY_OFFSET = 1 << (_KEY_BITS - 1)
@@ -201,34 +199,65 @@ def splat(P: np.ndarray, v: np.ndarray, voxel_size: float, H: float, sphere_reac
     mass_w = np.zeros(size)
     mom_w = np.zeros((3, size))
     sphere = np.full(size, np.inf)
-
-    chunk = max(1, _ENTRIES_PER_CHUNK // len(offsets))
-    for start in range(0, len(P), chunk):
-        f = frac[start:start + chunk]
-        # squared distance (voxels^2) from each particle to each stencil voxel centre
-        d2 = offsets_sq[None, :] - 2.0 * (f @ offsets_f.T) + (f ** 2).sum(axis=1)[:, None]
-        part, which = np.nonzero(d2 < reach * reach)
-        dist = np.sqrt(np.maximum(d2[part, which], 0.0)) * voxel_size  # m
-        part += start
-        o = offsets[which]
-        s = step[part]
-        combo = (o[:, 0] >= s[:, 0]) * 4 + (o[:, 1] >= s[:, 1]) * 2 + (o[:, 2] >= s[:, 2])
-        flat = base[part, combo] + linear[which]
-
-        W = cubic_spline_w(dist, H)
-        # each particle's weights sum to 1 over the voxels (Shepard normalisation): the grid
-        # holds exactly its mass at any voxel size; at voxel_size = r the factor is 1 +- 1e-4
-        local_part = part - start
-        total = np.bincount(local_part, weights=W, minlength=len(f)) * voxel_size ** 3
-        W /= total[local_part]
-        mass_w += np.bincount(flat, weights=W, minlength=size)
-        for axis in range(3):
-            mom_w[axis] += np.bincount(flat, weights=W * v[part, axis], minlength=size)
-        close = dist < sphere_reach
-        np.minimum.at(sphere, flat[close], dist[close] - r_sphere)
+    _scatter(frac, v, step, base, offsets, offsets_f, offsets_sq, linear, reach * reach,
+             voxel_size, H, sphere_reach, r_sphere, mass_w, mom_w, sphere)
     shape = (keys.size, brick, brick, brick)
     return Splat(brick, bricks, mass_w.reshape(shape), np.ascontiguousarray(mom_w.T).reshape(*shape, 3),
                  sphere.reshape(shape))
+
+
+@jit
+def _w(r, H):
+    """:func:`cubic_spline_w` for one distance, the same expression."""
+    q = r / H
+    u = max(1.0 - q, 0.0)
+    inner = 6.0 * q * q * (q - 1.0) + 1.0
+    outer = 2.0 * u * u * u
+    return (8.0 / (math.pi * H ** 3)) * (inner if q <= 0.5 else outer)
+
+
+@jit
+def _scatter(frac, v, step, base, offsets, offsets_f, offsets_sq, linear, reach2, voxel_size,
+             H, sphere_reach, r_sphere, mass_w, mom_w, sphere):
+    """Every particle's kernel weights into the bricks, in place (see :func:`splat`): the
+    stencil voxels closer than sqrt(reach2) voxels, the weights divided by their sum
+    times the voxel volume: per particle, one pass over the stencil finds the voxels and
+    sums their weights, a second adds them. numpy's scatter-adds had made a temporary of
+    the whole grid per chunk of particles (a 1M-particle frame took three minutes)."""
+    vol = voxel_size ** 3
+    inside = np.empty(len(offsets), dtype=np.int64)  # this particle's stencil voxels
+    dist = np.empty(len(offsets))                    # and their distances (m)
+    wk = np.empty(len(offsets))                      # and kernel weights
+    for i in range(len(frac)):
+        fx, fy, fz = frac[i, 0], frac[i, 1], frac[i, 2]
+        ff = fx * fx + fy * fy + fz * fz
+        total = 0.0
+        m = 0
+        for k in range(len(offsets)):
+            d2 = offsets_sq[k] - 2.0 * (fx * offsets_f[k, 0] + fy * offsets_f[k, 1]
+                                        + fz * offsets_f[k, 2]) + ff
+            if d2 < reach2:
+                r = math.sqrt(max(d2, 0.0)) * voxel_size
+                w = _w(r, H)
+                inside[m] = k
+                dist[m] = r
+                wk[m] = w
+                total += w
+                m += 1
+        total *= vol
+        for e in range(m):
+            k = inside[e]
+            w = wk[e] / total
+            combo = (4 if offsets[k, 0] >= step[i, 0] else 0) \
+                + (2 if offsets[k, 1] >= step[i, 1] else 0) \
+                + (1 if offsets[k, 2] >= step[i, 2] else 0)
+            flat = base[i, combo] + linear[k]
+            mass_w[flat] += w
+            mom_w[0, flat] += w * v[i, 0]
+            mom_w[1, flat] += w * v[i, 1]
+            mom_w[2, flat] += w * v[i, 2]
+            if dist[e] < sphere_reach:
+                sphere[flat] = min(sphere[flat], dist[e] - r_sphere)
 
 
 def check_voxel_size(voxel_size: float, particle_radius: float) -> None:
