@@ -18,7 +18,7 @@ vdb = pytest.importorskip("pyopenvdb", reason="OpenVDB output needs Debian's pyt
 import vfxbleed.io.vdb as vdb_io  # noqa: E402
 from vfxbleed.errors import CacheError  # noqa: E402
 from vfxbleed.io.base import BakeInfo, FrameData  # noqa: E402
-from vfxbleed.io.vdb import VDBWriter, cubic_spline_w, frame_grids, read_vdb, splat  # noqa: E402
+from vfxbleed.io.vdb import VDBWriter, frame_grids, read_vdb, splat  # noqa: E402
 from vfxbleed.kernels import kernel_w, w  # noqa: E402
 
 R = 0.0015  # particle radius (m), the blood presets' scale
@@ -95,17 +95,19 @@ def ball_file(tmp_path_factory):
 
 # --- the kernel the splat uses ----------------------------------------------------------
 
-def test_vectorised_kernel_is_the_solvers_cubic_spline():
+def test_splat_kernel_is_the_solvers_cubic_spline():
+    # the splat calls the solver's compiled kernel; the tests below use its numpy form
     H = 4 * R
     r = np.linspace(0.0, 1.2 * H, 97)
-    assert np.allclose(cubic_spline_w(r, H), w(r, H, "cubic_spline"), rtol=1e-12, atol=0.0)
+    assert np.allclose([kernel_w(x, H, 0) for x in r], w(r, H, "cubic_spline"), rtol=1e-12,
+                       atol=0.0)
 
 
 def test_plane_slope_is_the_kernels_integral_over_a_plane():
     # d rho / dx at a flat surface = rho0 * 2 pi int_0^H W(s) s ds, tabulated as PLANE_SLOPE / H
     H = 4 * R
     s = np.linspace(0.0, H, 20001)
-    plane = 2 * np.pi * np.trapz(cubic_spline_w(s, H) * s, s)
+    plane = 2 * np.pi * np.trapz(w(s, H, "cubic_spline") * s, s)
     assert plane * H == pytest.approx(vdb_io.PLANE_SLOPE, rel=1e-6)
 
 
@@ -491,7 +493,7 @@ def test_splat_equals_the_kernel_sums_brute_force():
     ijk = np.stack(np.meshgrid(*[np.arange(b)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
     X = ((s.bricks[:, None, :] * b + ijk[None]) * vs).reshape(-1, 3)  # voxel centres, m
     d = np.linalg.norm(X[:, None, :] - P[None, :, :], axis=2)  # (voxels, n)
-    Wv = np.where(d < H, cubic_spline_w(d, H), 0.0)
+    Wv = w(d, H, "cubic_spline")
     T = Wv.sum(axis=0) * vs ** 3  # every voxel within H of a particle lies in its bricks
     mass = (Wv / T).sum(axis=1)
     mom = (Wv / T) @ V

@@ -46,6 +46,7 @@ import numpy as np
 
 import vfxbleed
 from vfxbleed.errors import CacheError, InputError
+from vfxbleed.kernels import kernel_w
 from vfxbleed.numba_config import jit
 
 
@@ -96,18 +97,6 @@ def partial_path_for(path: str | os.PathLike) -> Path:
     """The temporary file a frame is written to first: ``x.0007.vdb`` -> ``x.0007.vdb.partial``."""
     path = Path(path)
     return path.with_name(path.name + PARTIAL_SUFFIX)
-
-
-def cubic_spline_w(r: np.ndarray, H: float) -> np.ndarray:
-    """Monaghan 1992 cubic spline W(r) (1/m^3) for arrays of distances r (m), support H.
-
-    The same function as ``vfxbleed.kernels.kernel_w(r, H, 0)``, vectorised with numpy.
-    """
-    q = np.asarray(r, dtype=np.float64) / H
-    u = np.maximum(1.0 - q, 0.0)
-    inner = 6.0 * q * q * (q - 1.0) + 1.0  # q <= 1/2
-    outer = 2.0 * u * u * u  # 1/2 < q < 1, zero beyond
-    return (8.0 / (math.pi * H ** 3)) * np.where(q <= 0.5, inner, outer)
 
 
 def _require_openvdb() -> None:
@@ -207,16 +196,6 @@ def splat(P: np.ndarray, v: np.ndarray, voxel_size: float, H: float, sphere_reac
 
 
 @jit
-def _w(r, H):
-    """:func:`cubic_spline_w` for one distance, the same expression."""
-    q = r / H
-    u = max(1.0 - q, 0.0)
-    inner = 6.0 * q * q * (q - 1.0) + 1.0
-    outer = 2.0 * u * u * u
-    return (8.0 / (math.pi * H ** 3)) * (inner if q <= 0.5 else outer)
-
-
-@jit
 def _scatter(frac, v, step, base, offsets, offsets_f, offsets_sq, linear, reach2, voxel_size,
              H, sphere_reach, r_sphere, mass_w, mom_w, sphere):
     """Every particle's kernel weights into the bricks, in place (see :func:`splat`): the
@@ -238,7 +217,7 @@ def _scatter(frac, v, step, base, offsets, offsets_f, offsets_sq, linear, reach2
                                         + fz * offsets_f[k, 2]) + ff
             if d2 < reach2:
                 r = math.sqrt(max(d2, 0.0)) * voxel_size
-                w = _w(r, H)
+                w = kernel_w(r, H, 0)  # the cubic spline
                 inside[m] = k
                 dist[m] = r
                 wk[m] = w
